@@ -1,0 +1,80 @@
+"""Compile CasADi-generated C into a shared library, cached on disk by content hash.
+
+The cache lives in ``$HGDCTL_CACHE`` (default ``~/.cache/hgdctl``). A library is
+built once per distinct source text; later calls, in this process or another, load it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from .errors import HgdctlError
+
+#: Flags of the simulation libraries.
+CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99")
+
+
+class CompilerError(HgdctlError):
+    """No usable C compiler, or the generated code did not compile."""
+
+
+def compiler() -> str:
+    """Return the C compiler to use: ``$CC`` or the first of cc, gcc, clang on PATH."""
+    env = os.environ.get("CC")
+    candidates = [env] if env else ["cc", "gcc", "clang"]
+    for cc in candidates:
+        if cc and shutil.which(cc):
+            return cc
+    raise CompilerError(
+        "no C compiler found: install one (Debian: apt-get install gcc) or set CC to its path"
+    )
+
+
+def cache_dir() -> Path:
+    """Return the directory of compiled libraries."""
+    path = Path(os.environ.get("HGDCTL_CACHE", Path.home() / ".cache" / "hgdctl"))
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def generate(functions: list[ca.Function], name: str) -> str:
+    """Return the C source of CasADi functions (one translation unit, no main)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_real": "double"})
+        for f in functions:
+            cg.add(f)
+        cg.generate(tmp + os.sep)
+        return (Path(tmp) / f"{name}.c").read_text()
+
+
+_LOADED: dict[str, ctypes.CDLL] = {}
+
+
+def build_library(source: str, name: str, flags: tuple[str, ...] = CFLAGS) -> ctypes.CDLL:
+    """Compile ``source`` (once, cached) and return the loaded library."""
+    cc = compiler()
+    key = hashlib.sha256((cc + " ".join(flags) + source).encode()).hexdigest()[:20]
+    if key in _LOADED:
+        return _LOADED[key]
+    lib_path = cache_dir() / f"{name}_{key}.so"
+    if not lib_path.exists():
+        with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
+            c_path = Path(tmp) / f"{name}.c"
+            c_path.write_text(source)
+            out = Path(tmp) / "lib.so"
+            proc = subprocess.run([cc, *flags, str(c_path), "-o", str(out), "-lm"], capture_output=True, text=True)
+            if proc.returncode != 0:
+                first = (proc.stderr.strip().splitlines() or ["(no output)"])[0]
+                raise CompilerError(f"{cc} failed on generated {name}.c: {first}")
+            os.replace(out, lib_path)  # atomic: a concurrent build never sees a half-written file
+    lib = ctypes.CDLL(str(lib_path))
+    _LOADED[key] = lib
+    return lib

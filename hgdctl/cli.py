@@ -1,0 +1,82 @@
+"""The ``hgdctl`` command: thin subcommands over the library.
+
+Each subcommand lives with the stage it drives and registers itself through a
+``register(subparsers)`` function; bad input ends with one line on stderr and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import warnings
+
+from .errors import HgdctlError
+
+#: Modules that contribute subcommands, in the order of the pipeline.
+COMMAND_MODULES = (
+    "hgdctl.commands",  # simulate, reproduce
+    "hgdctl.verify",  # verify
+    "hgdctl.codegen",  # export
+    "hgdctl.explore",  # compare, report
+    "hgdctl.montecarlo",  # montecarlo
+    "hgdctl.bench",  # bench sim | export | montecarlo
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, like every other bad input
+        self.print_usage(sys.stderr)
+        self.exit(2, f"hgdctl: error: {message}\n")
+
+
+def parser() -> argparse.ArgumentParser:
+    """Return the argument parser with every available subcommand."""
+    top = _Parser(
+        prog="hgdctl",
+        description=(
+            "Robust sliding-mode control design for harmonic gear drives: plant -> nominal u0 -> "
+            "sliding surface -> controller -> simulate -> metrics -> verify -> C export."
+        ),
+        epilog="Every command that takes a DESIGN also takes --set section.key=VALUE (VALUE a TOML literal).",
+    )
+    sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # a stage not shipped in this build
+                continue
+            raise
+        module.register(sub)
+    return top
+
+
+def add_design_arguments(p: argparse.ArgumentParser, many: bool = False) -> None:
+    """Add DESIGN (one or many) and the repeatable --set option."""
+    p.add_argument("design", nargs="+" if many else None, metavar="DESIGN", help="design file (TOML), see designs/")
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+        help="override a design key, VALUE a TOML literal (repeatable), e.g. --set controller.epsilon=0.5",
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; return the exit code."""
+    args = parser().parse_args(argv)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always")
+            warnings.formatwarning = lambda msg, cat, *a, **k: f"hgdctl: warning: {msg}\n"
+            return int(args.handler(args) or 0)
+    except HgdctlError as exc:
+        print(f"hgdctl: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hgdctl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

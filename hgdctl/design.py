@@ -1,0 +1,460 @@
+"""Design files: TOML mapped one-to-one onto frozen dataclasses, validated once.
+
+A design file has a top-level ``name`` (a C identifier) and the tables
+``[plant]``, ``[nominal]``, ``[controller]``, ``[simulation]`` and, optionally,
+``[verify]`` and ``[montecarlo]``. Every key has a default (the paper's case), so a
+design file only needs what differs. ``overrides`` take ``"section.key=VALUE"``
+strings where VALUE is a TOML literal, as the ``--set`` option of every command.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import json
+import math
+import re
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import HgdctlError
+from .params import LOAD_FRICTION, STATIC_RATIO
+
+
+class DesignError(HgdctlError, ValueError):
+    """A design file or override is malformed or inconsistent.
+
+    The message names the file, the key and the fix, on one line.
+    """
+
+    def __init__(self, source: str, key: str, message: str) -> None:
+        self.source = source
+        self.key = key
+        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """The nonlinear harmonic gear drive plant (SPEC section 2)."""
+
+    coefficients: str = "paper"
+    """Coefficient set of (13): ``paper`` (printed in (51)), ``physical`` (Table 1) or
+    ``consistent`` (energy-consistent two-mass variant)."""
+    stiffness: str = "linear"
+    """``linear`` (T_s = K_s theta, K_s = 5.4e5 N*m/rad) or ``piecewise`` (catalog curve)."""
+    backlash: str = "deadzone"
+    """``deadzone`` (zero torque inside the gap), ``paper`` (literal (12)) or ``none``."""
+    backlash_width: float = 5e-4
+    """Half-width j of the dead zone (rad, an angle: the paper's "0.5 mm" has no radius)."""
+    dphi_amplitude: float = 0.0
+    """Amplitude of the random transmission-error angle Delta phi (rad)."""
+    dphi_hold: float = 1e-3
+    """Hold time of each random Delta phi value (s)."""
+    dphi_seed: int = 0
+    """Seed of the Delta phi sequence."""
+    friction: bool = True
+    """Karnopp friction (8)-(11) on both inertias."""
+    motor_friction: tuple[float, ...] = LOAD_FRICTION
+    """s1, s2, s3 of the motor-side Coulomb level (N*m); lost in the paper's text, the
+    load-side polynomial (52) is the assumed default."""
+    load_friction: tuple[float, ...] = LOAD_FRICTION
+    """s1, s2, s3 of the load-side Coulomb level f_c(q) = s1 q^2 + s2 q + s3 (N*m), (52)."""
+    static_ratio: float = STATIC_RATIO
+    """f_s / f_c, (9)."""
+    v_stick: float = 1e-6
+    """Karnopp zero-velocity band (rad/s)."""
+    uncertainty: bool = False
+    """Mismatched uncertainty Delta A x + Delta B u in every row (Table 3 case)."""
+    uncertainty_scale: float = 0.1
+    """Delta A = uncertainty_scale * A."""
+    uncertainty_b_scale: float = 0.05
+    """Delta B = uncertainty_b_scale * B (0.05 * 148.188 = 7.4094, as printed in (51))."""
+    u_max: float = 0.0
+    """Voltage limit |u| <= u_max (V); 0 means no limit (the paper)."""
+
+
+@dataclass(frozen=True)
+class NominalSpec:
+    """The nominal law u0 = -K x on the linear nominal (A, B) (SPEC section 3)."""
+
+    method: str = "mu"
+    """``mu`` (the paper's mu = C x law), ``place`` or ``lqr``."""
+    C: tuple[float, ...] = (221.07, 0.0833, -1.515, 1.0)
+    """Row C of mu = C x (also the SMC surface)."""
+    k: float = 5.0
+    """Rate of mu_dot = -k mu (1/s)."""
+    poles: tuple[float, ...] = ()
+    """Closed-loop poles for ``place``, as [re, im] pairs flattened or real values; see
+    ``poles_im``."""
+    poles_im: tuple[float, ...] = ()
+    """Imaginary parts matching ``poles`` (empty means all real)."""
+    Q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    """Diagonal of the LQR state weight."""
+    R: float = 1.0
+    """LQR input weight (1/V^2)."""
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """The sliding-mode layer (SPEC section 4)."""
+
+    kind: str = "qismc"
+    """``none`` (u = u0), ``smc``, ``ismc`` or ``qismc``."""
+    sigma: float = 1.0
+    """sigma > 0 of b(x), (19)."""
+    zeta0: float = 0.0
+    """zeta0 of b(x), (19)."""
+    zeta1: float = 0.0
+    """zeta1 of b(x), (19)."""
+    lambda0: float = 60.0
+    """lambda0 of u1, (32)."""
+    lambda1: float = 0.0
+    """lambda1 of u1, (32)."""
+    eta0: float = 4.0
+    """eta0 of u1, (32)."""
+    eta1: float = 1.0
+    """eta1 of u1, (32)."""
+    switching: str = "tanh"
+    """phi(s): ``sign``, ``sat`` (sat(s/epsilon)) or ``tanh`` (tanh(s/epsilon), (37))."""
+    epsilon: float = 1.0
+    """Boundary-layer width of ``sat``/``tanh`` (units of s)."""
+    integration: str = "exact"
+    """Sampled-data surface integral: ``exact`` nominal prediction or ``euler`` (SPEC 8.1)."""
+    smc_k: float = 5.0
+    """SMC reaching rate k in u = (CB)^-1 (-CAx - k s - eta phi(s)) (1/s)."""
+    smc_eta: float = 4.0
+    """SMC switching gain eta (units of s per second)."""
+    ismc_rho: float = 4.0
+    """ISMC switching gain rho in u1 = -(GB)^-1 rho phi(s) (V)."""
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """The closed-loop run (SPEC section 6)."""
+
+    x0: tuple[float, ...] = (0.0, 0.0, 0.05, 0.0)
+    """Initial state [q_m, dq_m, q_l, dq_l] (rad, rad/s)."""
+    horizon: float = 0.2
+    """Simulated time (s)."""
+    dt: float = 0.0
+    """RK4 step (s); 0 chooses it from the closed loop's largest Jacobian eigenvalue."""
+    log_period: float = 1e-4
+    """Logging period of the samples behind the sums in the metrics (s)."""
+    ts: float = 0.0
+    """Controller sampling period (s); 0 is the continuous-time controller."""
+
+
+@dataclass(frozen=True)
+class VerifySpec:
+    """The region and the approach rates of the gain verification (SPEC section 5)."""
+
+    radius: float = 0.0
+    """Region ||x|| <= radius; 0 takes the largest ||x|| of the simulated run."""
+    box: tuple[float, ...] = ()
+    """Optional box half-widths per state (rad, rad/s), instead of ``radius``."""
+    epsilon1: float = 1.0
+    """epsilon1 > 0 of (33)."""
+    epsilon2: float = 1.0
+    """epsilon2 > 0 of (35)."""
+    samples: int = 2000
+    """Sample points used to locate worst cases before the certified bound."""
+
+
+@dataclass(frozen=True)
+class MonteCarloSpec:
+    """The uncertainty set of a Monte Carlo campaign."""
+
+    uncertainty_scale: tuple[float, ...] = (0.0, 0.1)
+    """Range [min, max] of the Delta A scale."""
+    uncertainty_b_scale: tuple[float, ...] = (0.0, 0.05)
+    """Range [min, max] of the Delta B scale."""
+    friction_scale: tuple[float, ...] = (0.8, 1.2)
+    """Range [min, max] of the friction level multiplier."""
+    backlash_width: tuple[float, ...] = (0.0, 1e-3)
+    """Range [min, max] of j (rad)."""
+    dphi_amplitude: tuple[float, ...] = (0.0, 0.0)
+    """Range [min, max] of the Delta phi amplitude (rad)."""
+    x0_spread: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    """Half-width of a uniform spread around x0, per state."""
+    max_abs_u: float = 1e6
+    """Limit on max|u| (V) counted in the summary."""
+    max_settling_time: float = 0.2
+    """Limit on the settling time (s) counted in the summary."""
+
+
+@dataclass(frozen=True)
+class Design:
+    """A whole design: plant, nominal law, sliding layer, run, verification region."""
+
+    name: str = "design"
+    """C identifier; names the exported files and functions."""
+    description: str = ""
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    nominal: NominalSpec = field(default_factory=NominalSpec)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+    simulation: SimulationSpec = field(default_factory=SimulationSpec)
+    verify: VerifySpec = field(default_factory=VerifySpec)
+    montecarlo: MonteCarloSpec = field(default_factory=MonteCarloSpec)
+    source: str = field(default="<defaults>", compare=False)
+    """Where the design came from (file path), for error messages."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the resolved design as plain data (JSON/TOML ready)."""
+        out = dataclasses.asdict(self)
+        out.pop("source")
+        return out
+
+    def digest(self) -> str:
+        """Return a SHA-256 content hash of the resolved design."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def replace(self, overrides: list[str] | dict[str, Any]) -> Design:
+        """Return a copy with ``section.key`` overrides applied and validated."""
+        data = self.to_dict()
+        items = overrides.items() if isinstance(overrides, dict) else _parse_overrides(overrides, self.source)
+        for dotted, value in items:
+            _assign(data, dotted, value, self.source)
+        return from_dict(data, self.source)
+
+
+_SECTIONS = {
+    "plant": PlantSpec,
+    "nominal": NominalSpec,
+    "controller": ControllerSpec,
+    "simulation": SimulationSpec,
+    "verify": VerifySpec,
+    "montecarlo": MonteCarloSpec,
+}
+_CHOICES = {
+    ("plant", "coefficients"): ("paper", "physical", "consistent"),
+    ("plant", "stiffness"): ("linear", "piecewise"),
+    ("plant", "backlash"): ("deadzone", "paper", "none"),
+    ("nominal", "method"): ("mu", "place", "lqr"),
+    ("controller", "kind"): ("none", "smc", "ismc", "qismc"),
+    ("controller", "switching"): ("sign", "sat", "tanh"),
+    ("controller", "integration"): ("exact", "euler"),
+}
+
+
+def _suggest(key: str, options: typing.Iterable[str]) -> str:
+    close = difflib.get_close_matches(key, list(options), n=1, cutoff=0.5)
+    return f"; did you mean {close[0]!r}?" if close else f"; known keys: {', '.join(sorted(options))}"
+
+
+def _parse_overrides(overrides: list[str], source: str) -> list[tuple[str, Any]]:
+    out = []
+    for item in overrides:
+        if "=" not in item:
+            raise DesignError("--set", item, "expected section.key=VALUE (VALUE a TOML literal)")
+        dotted, text = item.split("=", 1)
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            # A bare word is taken as a string, so --set controller.kind=smc works.
+            if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", text.strip()):
+                value = text.strip()
+            else:
+                raise DesignError("--set", dotted, f"{text!r} is not a TOML literal") from None
+        out.append((dotted.strip(), value))
+    return out
+
+
+def _assign(data: dict[str, Any], dotted: str, value: Any, source: str) -> None:
+    parts = dotted.split(".")
+    if len(parts) == 1:
+        if parts[0] not in ("name", "description"):
+            raise DesignError("--set", dotted, "unknown key" + _suggest(parts[0], ["name", "description", *_SECTIONS]))
+        data[parts[0]] = value
+        return
+    if len(parts) != 2 or parts[0] not in _SECTIONS:
+        raise DesignError("--set", dotted, "expected section.key with section one of " + ", ".join(_SECTIONS))
+    section, key = parts
+    names = [f.name for f in dataclasses.fields(_SECTIONS[section])]
+    if key not in names:
+        raise DesignError("--set", dotted, "unknown key" + _suggest(key, names))
+    data[section][key] = value
+
+
+def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise DesignError(source, where, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise DesignError(source, where, f"must be finite, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise DesignError(source, where, f"expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise DesignError(source, where, f"expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise DesignError(source, where, f"expected a string, got {value!r}")
+        return value
+    if typing.get_origin(tp) is tuple:
+        if not isinstance(value, list | tuple):
+            raise DesignError(source, where, f"expected a list of numbers, got {value!r}")
+        return tuple(_coerce(v, float, f"{where}[{i}]", source) for i, v in enumerate(value))
+    raise TypeError(tp)  # pragma: no cover - all field types are listed above
+
+
+def _build(cls: type, raw: Any, section: str, source: str) -> Any:
+    if not isinstance(raw, dict):
+        raise DesignError(source, section, "expected a table")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    for key in raw:
+        if key not in names:
+            raise DesignError(source, f"{section}.{key}", "unknown key" + _suggest(key, names))
+    kwargs = {}
+    for key, value in raw.items():
+        where = f"{section}.{key}"
+        kwargs[key] = _coerce(value, hints[key], where, source)
+        choices = _CHOICES.get((section, key))
+        if choices and kwargs[key] not in choices:
+            raise DesignError(source, where, f"{value!r} is not one of {', '.join(choices)}" + _suggest(str(value), choices))
+    return cls(**kwargs)
+
+
+def from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
+    """Build and validate a `Design` from plain data (the parsed TOML)."""
+    known = ["name", "description", *_SECTIONS]
+    for key in data:
+        if key not in known:
+            raise DesignError(source, key, "unknown key" + _suggest(key, known))
+    kwargs: dict[str, Any] = {"source": source}
+    for key in ("name", "description"):
+        if key in data:
+            kwargs[key] = _coerce(data[key], str, key, source)
+    for section, cls in _SECTIONS.items():
+        if section in data:
+            kwargs[section] = _build(cls, data[section], section, source)
+    design = Design(**kwargs)
+    validate(design)
+    return design
+
+
+def _need(cond: bool, source: str, key: str, message: str) -> None:
+    if not cond:
+        raise DesignError(source, key, message)
+
+
+def validate(d: Design) -> None:
+    """Check the whole design for consistency; raise `DesignError` on the first problem."""
+    src = d.source
+    _need(re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", d.name) is not None, src, "name",
+          f"{d.name!r} is not a C identifier; use letters, digits and _ (e.g. 'paper_qismc')")
+    p, n, c, s = d.plant, d.nominal, d.controller, d.simulation
+    _need(p.backlash_width >= 0, src, "plant.backlash_width", "must be >= 0 (rad)")
+    _need(p.dphi_amplitude >= 0, src, "plant.dphi_amplitude", "must be >= 0 (rad)")
+    _need(p.dphi_hold > 0, src, "plant.dphi_hold", "must be > 0 (s)")
+    for key in ("motor_friction", "load_friction"):
+        _need(len(getattr(p, key)) == 3, src, f"plant.{key}", "expected [s1, s2, s3]")
+    _need(p.static_ratio >= 1, src, "plant.static_ratio", "must be >= 1 (f_s >= f_c)")
+    _need(p.v_stick > 0, src, "plant.v_stick", "must be > 0 (rad/s)")
+    _need(p.u_max >= 0, src, "plant.u_max", "must be >= 0 (V); 0 means no limit")
+    _need(len(n.C) == 4, src, "nominal.C", "expected 4 entries")
+    _need(n.k > 0, src, "nominal.k", "must be > 0 (1/s) for a stable mu = C x")
+    if n.method == "place":
+        _need(len(n.poles) == 4, src, "nominal.poles", "place needs 4 poles (real parts)")
+        _need(len(n.poles_im) in (0, 4), src, "nominal.poles_im", "expected 4 imaginary parts or none")
+    if n.method == "lqr":
+        _need(len(n.Q) == 4 and min(n.Q) >= 0, src, "nominal.Q", "expected 4 non-negative diagonal weights")
+        _need(n.R > 0, src, "nominal.R", "must be > 0")
+    _need(c.sigma > 0, src, "controller.sigma", "must be > 0, (19) needs b(x) >= sigma > 0")
+    if c.switching in ("sat", "tanh"):
+        _need(c.epsilon > 0, src, "controller.epsilon", f"must be > 0 with switching {c.switching!r}")
+    _need(len(s.x0) == 4, src, "simulation.x0", "expected 4 entries [q_m, dq_m, q_l, dq_l]")
+    _need(s.horizon > 0, src, "simulation.horizon", "must be > 0 (s)")
+    _need(s.dt >= 0, src, "simulation.dt", "must be >= 0 (s); 0 chooses it")
+    _need(s.log_period > 0, src, "simulation.log_period", "must be > 0 (s)")
+    _need(s.ts >= 0, src, "simulation.ts", "must be >= 0 (s); 0 is continuous time")
+    _need(s.log_period <= s.horizon, src, "simulation.log_period", "must not exceed the horizon")
+    if s.ts > 0:
+        _need(_is_multiple(s.log_period, s.ts), src, "simulation.log_period",
+              f"must be a multiple of simulation.ts = {s.ts:g} s")
+    v = d.verify
+    _need(v.radius >= 0, src, "verify.radius", "must be > 0 (or 0 for the run's largest ||x||)")
+    _need(v.epsilon1 > 0, src, "verify.epsilon1", "must be > 0, (33)")
+    _need(v.epsilon2 > 0, src, "verify.epsilon2", "must be > 0, (35)")
+    _need(len(v.box) in (0, 4), src, "verify.box", "expected 4 half-widths or none")
+    m = d.montecarlo
+    for key in ("uncertainty_scale", "uncertainty_b_scale", "friction_scale", "backlash_width", "dphi_amplitude"):
+        rng = getattr(m, key)
+        _need(len(rng) == 2, src, f"montecarlo.{key}", "expected [min, max]")
+        _need(rng[0] <= rng[1], src, f"montecarlo.{key}", f"min {rng[0]:g} > max {rng[1]:g}; swap them")
+    _need(len(m.x0_spread) == 4, src, "montecarlo.x0_spread", "expected 4 half-widths")
+
+
+def _is_multiple(a: float, b: float) -> bool:
+    ratio = a / b
+    return abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio) and round(ratio) >= 1
+
+
+def load_design(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Design:
+    """Read, validate and return a design file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A TOML design file (see ``designs/``).
+    overrides : list of str or dict, optional
+        ``"section.key=VALUE"`` strings (VALUE a TOML literal) or a mapping
+        ``{"section.key": value}`` applied after reading.
+
+    Returns
+    -------
+    Design
+        The frozen, validated design.
+
+    Raises
+    ------
+    DesignError
+        With a one-line message naming the file, the key and the fix.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        raise DesignError(source, "", "no such design file; see designs/ for examples") from None
+    except OSError as exc:
+        raise DesignError(source, "", f"cannot read: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(source, "", f"TOML syntax error: {exc}") from None
+    design = from_dict(data, source)
+    if overrides:
+        design = design.replace(overrides)
+    return design
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(type(v))  # pragma: no cover
+
+
+def to_toml(design: Design) -> str:
+    """Return the resolved design as TOML text that `load_design` reads back unchanged."""
+    data = design.to_dict()
+    lines = [f"name = {_toml_value(data['name'])}", f"description = {_toml_value(data['description'])}"]
+    for section in _SECTIONS:
+        lines += ["", f"[{section}]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in data[section].items()]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,144 @@
+"""[5] Regulation metrics of Tables 2-4, with their conventions stated.
+
+`control.step_info` divides by the final value and cannot score regulation to zero;
+these metrics are written for e -> 0:
+
+- steady-state error: mean |e| over the last 10 % of the horizon (rad);
+- maximum overshoot: the largest excursion of e past zero, opposite in sign to e(0)
+  (rad; 0 when e never crosses);
+- settling ("stable") time: the last time |e| leaves the band 2 % * |e(0)| (s);
+- sum u^2, sum e^2, max |u|: over the logged samples at the logging period;
+- int u^2 dt, int e^2 dt: integrated alongside the state (independent of logging);
+- deterioration (Table 4): (uncertain - nominal) / nominal in %.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: Settling band as a fraction of |e(0)|.
+SETTLING_BAND = 0.02
+#: Fraction of the horizon averaged for the steady-state error.
+STEADY_FRACTION = 0.10
+
+KEYS = (
+    "steady_state_error", "max_overshoot", "settling_time", "sum_u2", "sum_e2", "max_abs_u", "int_u2", "int_e2",
+)
+UNITS = {
+    "steady_state_error": "rad", "max_overshoot": "rad", "settling_time": "s", "sum_u2": "V^2", "sum_e2": "rad^2",
+    "max_abs_u": "V", "int_u2": "V^2 s", "int_e2": "rad^2 s",
+}
+LABELS = {
+    "steady_state_error": "ss err", "max_overshoot": "overshoot", "settling_time": "stable time",
+    "sum_u2": "Σu²", "sum_e2": "Σe²", "max_abs_u": "max|u|", "int_u2": "∫u²dt", "int_e2": "∫e²dt",
+}
+
+
+def conventions(log_period: float | None = None) -> str:
+    """Return the metric conventions as one line, for table headers."""
+    logging = f" at log period {log_period:g} s" if log_period else ""
+    return (
+        f"ss err = mean|e| over the last {STEADY_FRACTION:.0%} of the horizon; overshoot = largest excursion of e "
+        f"past 0 opposite to e(0); stable time = last exit from |e| <= {SETTLING_BAND:.0%}·|e(0)|; "
+        f"Σ and max over logged samples{logging}; ∫ from quadrature states"
+    )
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Regulation metrics of one run (units in `UNITS`)."""
+
+    steady_state_error: float
+    """Mean |e| over the last 10 % of the horizon (rad)."""
+    max_overshoot: float
+    """Largest excursion of e past 0, opposite in sign to e(0) (rad)."""
+    settling_time: float
+    """Last time |e| leaves the band 2 % |e(0)| (s)."""
+    sum_u2: float
+    """Sum of u^2 over the logged samples (V^2)."""
+    sum_e2: float
+    """Sum of e^2 over the logged samples (rad^2)."""
+    max_abs_u: float
+    """Largest |u| over the logged samples (V)."""
+    int_u2: float
+    """Integral of u^2 dt (V^2 s)."""
+    int_e2: float
+    """Integral of e^2 dt (rad^2 s)."""
+    log_period: float = 0.0
+    """Logging period behind the sums (s)."""
+
+    def as_dict(self) -> dict[str, float]:
+        """Return the metrics as a mapping (the JSON keys)."""
+        return asdict(self)
+
+
+def regulation_metrics(
+    time: np.ndarray, e: np.ndarray, u: np.ndarray, int_u2: float | None = None, int_e2: float | None = None,
+    log_period: float | None = None,
+) -> Metrics:
+    """Score a regulation-to-zero run from sampled e(t) and u(t).
+
+    Parameters
+    ----------
+    time, e, u : ndarray
+        Sample instants (s), error (rad) and input (V); equally spaced.
+    int_u2, int_e2 : float, optional
+        Exact integrals if known; otherwise the trapezoidal rule on the samples.
+    log_period : float, optional
+        Sampling period (s); default the spacing of ``time``.
+    """
+    time, e, u = (np.asarray(a, dtype=float) for a in (time, e, u))
+    if not (time.shape == e.shape == u.shape) or time.size < 2:
+        raise ValueError("time, e and u must be equal-length arrays of at least 2 samples")
+    horizon = time[-1] - time[0]
+    tail = time >= time[-1] - STEADY_FRACTION * horizon
+    e0 = e[0]
+    past = -np.sign(e0) * e if e0 != 0 else np.abs(e)
+    overshoot = float(max(0.0, past.max()))
+    band = SETTLING_BAND * abs(e0)
+    outside = np.nonzero(np.abs(e) > band)[0]
+    if outside.size == 0:
+        settling = float(time[0])
+    elif outside[-1] == e.size - 1:
+        settling = float("inf")  # never settles within the horizon
+    else:
+        settling = float(time[outside[-1] + 1])
+    return Metrics(
+        steady_state_error=float(np.mean(np.abs(e[tail]))),
+        max_overshoot=overshoot,
+        settling_time=settling,
+        sum_u2=float(np.sum(u**2)),
+        sum_e2=float(np.sum(e**2)),
+        max_abs_u=float(np.max(np.abs(u))),
+        int_u2=float(np.trapezoid(u**2, time)) if int_u2 is None else float(int_u2),
+        int_e2=float(np.trapezoid(e**2, time)) if int_e2 is None else float(int_e2),
+        log_period=float(log_period if log_period else time[1] - time[0]),
+    )
+
+
+def metrics(result) -> Metrics:  # noqa: ANN001 - SimResult, imported lazily to keep this module standalone
+    """Return the regulation `Metrics` of a `SimResult`."""
+    return regulation_metrics(
+        result.time, result.e, result.u, int_u2=result.int_u2, int_e2=result.int_e2, log_period=result.log_period
+    )
+
+
+def deterioration(nominal: Metrics, uncertain: Metrics) -> dict[str, float]:
+    """Table 4: (uncertain - nominal) / nominal in % for every metric."""
+    out = {}
+    for key in KEYS:
+        a, b = getattr(nominal, key), getattr(uncertain, key)
+        out[key] = float("nan") if a == 0 else 100.0 * (b - a) / a
+    return out
+
+
+def format_table(rows: dict[str, Metrics], keys: tuple[str, ...] = KEYS, log_period: float | None = None) -> str:
+    """Return a Markdown table of metrics, conventions in the header line."""
+    head = "| design | " + " | ".join(f"{LABELS[k]} ({UNITS[k]})" for k in keys) + " |"
+    sep = "|---|" + "---|" * len(keys)
+    lines = [f"_{conventions(log_period)}_", "", head, sep]
+    for name, m in rows.items():
+        lines.append(f"| {name} | " + " | ".join(f"{getattr(m, k):.4g}" for k in keys) + " |")
+    return "\n".join(lines)
