@@ -1,0 +1,220 @@
+"""The main job: reproduce the paper's Tables 2-4 and Figures 6-19 side by side.
+
+Runs SMC, ISMC and QISMC on the paper's two scenarios (Table 2: no Delta A, Delta B;
+Table 3: with them), prints the tables beside the paper's numbers, and writes them as
+Markdown and JSON with the figures (PNG) and the notes that explain every difference.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .design import Design, load_design
+from .metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, metrics
+from .output import atomic_write
+from .simulate import SimResult, simulate
+
+KINDS = ("qismc", "ismc", "smc")
+TABLE_KEYS = KEYS[:6]
+
+#: Tables 2 and 3 of the paper: ss err, overshoot, stable time, sum u^2, sum e^2, max|u|.
+PAPER_TABLES = {
+    False: {
+        "qismc": (0.0042, 0.0472, 0.0572, 1.6307e12, 0.1555, 2.6428e5),
+        "ismc": (0.0024, 0.0809, 0.0741, 2.2879e12, 0.2256, 4.7746e5),
+        "smc": (0.0070, 0.0537, 0.0827, 1.6250e12, 0.1978, 2.6783e5),
+    },
+    True: {
+        "qismc": (0.0046, 0.0538, 0.0608, 1.6206e12, 0.1609, 2.6428e5),
+        "ismc": (0.0033, 0.0972, 0.0846, 2.2279e12, 0.2408, 4.7746e5),
+        "smc": (0.0087, 0.0634, 0.0901, 1.6183e12, 0.2192, 2.6783e5),
+    },
+}
+#: Table 4 of the paper (%): ss err, overshoot, stable time, sum e^2.
+PAPER_TABLE4 = {
+    "qismc": (9.52, 13.98, 6.29, 3.78),
+    "ismc": (37.50, 20.14, 11.42, 6.8),
+    "smc": (12.42, 13.66, 8.94, 10.8),
+}
+TABLE4_KEYS = ("steady_state_error", "max_overshoot", "settling_time", "sum_e2")
+
+
+def paper_design(kind: str, uncertainty: bool = False) -> Design:
+    """Return the built-in paper design of a controller kind (as ``designs/paper-<kind>.toml``)."""
+    base = Design(name=f"paper_{kind}", description=f"Paper's {kind.upper()} scenario.")
+    over = [f"controller.kind={kind!r}", f"plant.uncertainty={'true' if uncertainty else 'false'}",
+            "simulation.dt=1e-6"]
+    return base.replace([o.replace("'", '"') for o in over])
+
+
+def _designs(folder: Path | None, uncertainty: bool) -> dict[str, Design]:
+    out = {}
+    for kind in KINDS:
+        if folder is None:
+            out[kind] = paper_design(kind, uncertainty)
+        else:
+            out[kind] = load_design(folder / f"paper-{kind}.toml", [f"plant.uncertainty={str(uncertainty).lower()}"])
+    return out
+
+
+def _fmt(v: float) -> str:
+    if v is None or (isinstance(v, float) and math.isinf(v)):
+        return "> horizon"
+    return f"{v:.4g}"
+
+
+def _table(title: str, rows: dict[str, Metrics], paper: dict[str, tuple], log_period: float) -> str:
+    head = "| controller | " + " | ".join(f"{LABELS[k]} ({UNITS[k]})" for k in TABLE_KEYS) + " | ∫u²dt (V² s) | ∫e²dt (rad² s) |"
+    lines = [f"### {title}", "", f"_{conventions(log_period)}_", "", head, "|---|" + "---|" * (len(TABLE_KEYS) + 2)]
+    for kind in KINDS:
+        m = rows[kind]
+        vals = [_fmt(getattr(m, k)) for k in TABLE_KEYS]
+        lines.append(f"| {kind.upper()} (hgdctl) | " + " | ".join(vals) + f" | {m.int_u2:.4g} | {m.int_e2:.4g} |")
+        lines.append(f"| {kind.upper()} (paper) | " + " | ".join(f"{v:.4g}" for v in paper[kind]) + " | – | – |")
+    return "\n".join(lines)
+
+
+def _table4(det: dict[str, dict[str, float]]) -> str:
+    head = "| controller | " + " | ".join(LABELS[k] for k in TABLE4_KEYS) + " |"
+    lines = ["### Table 4 — deterioration (uncertain − nominal) / nominal, %", "", head, "|---|" + "---|" * 4]
+    for kind in KINDS:
+        vals = []
+        for k in TABLE4_KEYS:
+            v = det[kind][k]
+            vals.append("n/a" if not math.isfinite(v) else f"{v:+.2f}")
+        lines.append(f"| {kind.upper()} (hgdctl) | " + " | ".join(vals) + " |")
+        lines.append(f"| {kind.upper()} (paper) | " + " | ".join(f"{v:.2f}" for v in PAPER_TABLE4[kind]) + " |")
+    return "\n".join(lines)
+
+
+def _json_metrics(m: Metrics) -> dict:
+    return {k: (None if math.isinf(v) else v) for k, v in m.as_dict().items()}
+
+
+def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None] = print) -> dict:
+    """Run the six closed loops, write tables, figures and notes to ``out``; return the data."""
+    results: dict[bool, dict[str, SimResult]] = {False: {}, True: {}}
+    scored: dict[bool, dict[str, Metrics]] = {False: {}, True: {}}
+    t0 = time.perf_counter()
+    plan = [(unc, d) for unc in (False, True) for d in _designs(designs, unc).values()]
+    for i, (unc, design) in enumerate(plan, 1):
+        kind = design.controller.kind
+        r = simulate(design)
+        results[unc][kind] = r
+        scored[unc][kind] = metrics(r)
+        echo(f"[{i}/{len(plan)}] {design.name} {'with' if unc else 'without'} uncertainty: {r.status} "
+             f"(dt = {r.dt:.2g} s, {time.perf_counter() - t0:.1f} s)")
+    log_period = plan[0][1].simulation.log_period
+    det = {k: deterioration(scored[False][k], scored[True][k]) for k in KINDS}
+    md = "\n\n".join([
+        "# hgdctl reproduction of the paper's Tables 2-4",
+        _table("Table 2 — without uncertainties", scored[False], PAPER_TABLES[False], log_period),
+        _table("Table 3 — with uncertainties (ΔA = 0.1 A, ΔB = [0, 7.4094, 0, 0])", scored[True],
+               PAPER_TABLES[True], log_period),
+        _table4(det),
+    ]) + "\n"
+    echo(md)
+    data = {
+        "conventions": conventions(log_period),
+        "table2": {k: _json_metrics(m) for k, m in scored[False].items()},
+        "table3": {k: _json_metrics(m) for k, m in scored[True].items()},
+        "table4": {k: {kk: (v if math.isfinite(v) else None) for kk, v in d.items()} for k, d in det.items()},
+        "paper": {
+            "table2": {k: dict(zip(TABLE_KEYS, v, strict=True)) for k, v in PAPER_TABLES[False].items()},
+            "table3": {k: dict(zip(TABLE_KEYS, v, strict=True)) for k, v in PAPER_TABLES[True].items()},
+            "table4": {k: dict(zip(TABLE4_KEYS, v, strict=True)) for k, v in PAPER_TABLE4.items()},
+        },
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "tables.md", md)
+    atomic_write(out / "tables.json", json.dumps(data, indent=2))
+    atomic_write(out / "NOTES.md", notes_text())
+    figures = write_figures(results, out)
+    echo(f"wrote {out / 'tables.md'}, {out / 'tables.json'}, {out / 'NOTES.md'} and {len(figures)} figures")
+    return data
+
+
+def notes_text() -> str:
+    """Return the README section "Reproducing the paper" (also written to the output folder)."""
+    readme = Path(__file__).resolve().parent.parent / "README.md"
+    if readme.exists():
+        text = readme.read_text()
+        start = text.find("## Reproducing the paper")
+        if start >= 0:
+            end = text.find("\n## ", start + 5)
+            return text[start: end if end > 0 else None].strip() + "\n"
+    return "See the README section 'Reproducing the paper'.\n"
+
+
+_FIGS = [
+    # (number without / with uncertainty, quantity, label)
+    ((6, 13), "e", "transmission error e (rad)"),
+    ((7, 14), "x1", "x1 = q_m (rad)"),
+    ((8, 15), "x2", "x2 = dq_m/dt (rad/s)"),
+    ((9, 16), "x3", "x3 = q_l (rad)"),
+    ((10, 17), "x4", "x4 = dq_l/dt (rad/s)"),
+    ((11, 18), "u", "control voltage u (V)"),
+]
+
+
+def _signal(r: SimResult, q: str) -> np.ndarray:
+    if q == "e":
+        return r.e
+    if q == "u":
+        return r.u
+    return r.states[int(q[1]) - 1]
+
+
+def write_figures(results: dict[bool, dict[str, SimResult]], out: Path) -> list[Path]:
+    """Write the figures matching the paper's Figures 6-19 (PNG) and return their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    styles = {"qismc": ("C0", "-"), "ismc": ("C1", "--"), "smc": ("C2", ":")}
+    for unc in (False, True):
+        tag = "with" if unc else "without"
+        for nums, q, label in _FIGS:
+            num = nums[1] if unc else nums[0]
+            fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
+            for kind in KINDS:
+                r = results[unc][kind]
+                c, ls = styles[kind]
+                ax.plot(r.time, _signal(r, q), color=c, ls=ls, lw=1.2, label=kind.upper())
+            ax.set_xlabel("time t (s)")
+            ax.set_ylabel(label)
+            ax.set_title(f"Figure {num}: {label.split(' (')[0]} {tag} uncertainties")
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="best")
+            fig.tight_layout()
+            path = out / f"figure{num:02d}_{q}_{tag}.png"
+            fig.savefig(path)
+            plt.close(fig)
+            paths.append(path)
+        # Figures 12 / 19: comparison of u over the first 20 ms, where the controllers differ most.
+        num = 19 if unc else 12
+        fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
+        for kind in KINDS:
+            r = results[unc][kind]
+            c, ls = styles[kind]
+            sel = r.time <= 0.02
+            ax.plot(r.time[sel] * 1e3, r.u[sel], color=c, ls=ls, lw=1.2, label=kind.upper())
+        ax.set_xlabel("time t (ms)")
+        ax.set_ylabel("control voltage u (V)")
+        ax.set_title(f"Figure {num}: comparison of u {tag} uncertainties (first 20 ms)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best")
+        fig.tight_layout()
+        path = out / f"figure{num:02d}_u_comparison_{tag}.png"
+        fig.savefig(path)
+        plt.close(fig)
+        paths.append(path)
+    return paths
