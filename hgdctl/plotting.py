@@ -1,0 +1,186 @@
+"""Figures of closed-loop runs in one style: units on every axis, readable in print.
+
+Every function builds a `matplotlib.figure.Figure` directly (the Agg canvas, no pyplot,
+no window), so the same code serves the command line, the HTML report and the
+notebooks. Lines differ in dash pattern as well as colour, so overlays stay legible in
+grey-scale print. Titles carry the paper's figure number where the plot matches one.
+
+- `plot_run`: e, u and s of one run against time (``hgdctl simulate --plot``);
+- `overlay_figure` / `plot_overlay`: several runs of e, u, s on shared axes;
+- `pole_figure` / `plot_poles`: closed-loop eigenvalues in the complex plane;
+- `png_bytes`, `save`: render a figure (PNG) in memory or atomically to a file.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .output import atomic_write
+
+#: Resolution of written PNG files (dots per inch): sharp at 8 cm column width.
+DPI = 150
+#: Style shared by every figure (matplotlib rcParams names).
+STYLE = {
+    "font.size": 9,
+    "axes.titlesize": 9,
+    "axes.labelsize": 9,
+    "legend.fontsize": 8,
+    "lines.linewidth": 1.2,
+    "axes.grid": True,
+    "grid.alpha": 0.35,
+    "grid.linewidth": 0.5,
+}
+#: Colour-blind-safe palette (Okabe-Ito) with matching dash patterns for grey-scale print.
+COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
+DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1)), (0, (1, 1)))
+
+#: Axis label (with unit) of each logged signal of a `SimResult`.
+SIGNALS = {
+    "e": ("e", "transmission error e (rad)"),
+    "u": ("u", "control voltage u (V)"),
+    "u0": ("u0", "nominal part u0 (V)"),
+    "u1": ("u1", "sliding part u1 (V)"),
+    "s": ("s", "sliding variable s (state units)"),
+}
+TIME_LABEL = "time t (s)"
+
+#: The paper's figure numbers for overlays of SMC, ISMC and QISMC: (signal, uncertain) -> number.
+PAPER_FIGURES = {("e", False): 6, ("u", False): 12, ("e", True): 13, ("u", True): 19}
+
+
+def _figure(nrows: int, height: float = 2.0, width: float = 6.4) -> tuple[Figure, np.ndarray]:
+    """Return a figure on the Agg canvas and its axes (call inside ``rc_context(STYLE)``)."""
+    fig = Figure(figsize=(width, height * nrows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(nrows, 1, squeeze=False).ravel())
+    return fig, axes
+
+
+def _line(i: int) -> dict:
+    return {"color": COLORS[i % len(COLORS)], "linestyle": DASHES[i % len(DASHES)], "linewidth": 1.2}
+
+
+def png_bytes(fig: Figure) -> bytes:
+    """Render a figure as PNG and return the bytes."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    return buf.getvalue()
+
+
+def save(fig: Figure, path: str | Path) -> Path:
+    """Write a figure as PNG through a temporary file (never half-written); return the path."""
+    path = Path(path)
+    atomic_write(path, png_bytes(fig))
+    return path
+
+
+def overlay_figure(
+    results: Mapping[str, object] | Sequence[object],
+    signals: Sequence[str] = ("e", "u", "s"),
+    title: str | None = None,
+    figure_numbers: Mapping[str, int] | None = None,
+) -> Figure:
+    """Return a figure with one axis per signal and every run overlaid.
+
+    Parameters
+    ----------
+    results : mapping name -> SimResult, or a sequence of SimResult (named by ``.name``)
+        The runs to overlay (shared time axis).
+    signals : sequence of str
+        Logged signals to plot, from ``e``, ``u``, ``u0``, ``u1``, ``s``.
+    title : str, optional
+        Figure title.
+    figure_numbers : mapping signal -> int, optional
+        The paper's figure number of a signal's panel, shown in its title.
+    """
+    if not isinstance(results, Mapping):
+        results = {getattr(r, "name", "") or f"run {i + 1}": r for i, r in enumerate(results)}
+    unknown = [s for s in signals if s not in SIGNALS]
+    if unknown:
+        raise ValueError(f"unknown signal(s) {unknown}; choose from {', '.join(SIGNALS)}")
+    with matplotlib.rc_context(STYLE):
+        fig, axes = _figure(len(signals))
+        for ax, sig in zip(axes, signals, strict=True):
+            short, label = SIGNALS[sig]
+            for i, (name, r) in enumerate(results.items()):
+                ax.plot(r.time, getattr(r, sig), label=name, **_line(i))
+            ax.set_ylabel(label)
+            number = (figure_numbers or {}).get(sig)
+            ax.set_title(f"{short}(t)" + (f" (cf. paper Fig. {number})" if number else ""), loc="left")
+            if len(results) > 1 or sig == signals[0]:
+                ax.legend(loc="best", frameon=False)
+        axes[-1].set_xlabel(TIME_LABEL)
+        for ax in axes[:-1]:
+            ax.sharex(axes[-1])
+        if title:
+            fig.suptitle(title, fontsize=STYLE["axes.titlesize"] + 1)
+        return fig
+
+
+def plot_overlay(
+    results: Mapping[str, object] | Sequence[object],
+    path: str | Path,
+    signals: Sequence[str] = ("e", "u", "s"),
+    title: str | None = None,
+    figure_numbers: Mapping[str, int] | None = None,
+) -> Path:
+    """Write `overlay_figure` as PNG to ``path``; return the path."""
+    return save(overlay_figure(results, signals, title, figure_numbers), path)
+
+
+def plot_run(result, path: str | Path, title: str | None = None) -> Path:  # noqa: ANN001 - SimResult
+    """Write e, u and s of one `SimResult` against time as PNG (``hgdctl simulate --plot``)."""
+    name = result.name or "run"
+    head = title or f"{name}: {result.status}, dt = {result.dt:.3g} s, ts = {result.ts:g} s"
+    return plot_overlay({name: result}, path, ("e", "u", "s"), head)
+
+
+def pole_figure(poles: Mapping[str, np.ndarray], title: str | None = "Closed-loop eigenvalues") -> Figure:
+    """Return a pole map: each set of eigenvalues (1/s) as markers in the complex plane.
+
+    The real axis is symmetric-log scaled, so a pole at -5 and one at -2400 are both visible.
+    """
+    with matplotlib.rc_context(STYLE):
+        fig, (ax,) = _figure(1, height=3.0, width=4.8)
+        markers = ("x", "o", "s", "^", "D", "v", "P")
+        reals, right = [], 0.0
+        for i, (name, p) in enumerate(poles.items()):
+            p = np.asarray(p, dtype=complex)
+            reals.extend(np.abs(p.real[p.real != 0]).tolist())
+            right = max(right, float(np.max(p.real, initial=0.0)))
+            ax.plot(
+                p.real,
+                p.imag,
+                linestyle="none",
+                marker=markers[i % len(markers)],
+                markersize=6,
+                markerfacecolor="none",
+                color=COLORS[i % len(COLORS)],
+                label=name,
+            )
+        ax.axvline(0.0, color="0.3", linewidth=0.8)
+        ax.axhline(0.0, color="0.3", linewidth=0.8)
+        if reals:
+            lin = max(1e-3, min(reals) / 2)
+            ax.set_xscale("symlog", linthresh=lin)
+            ax.set_xlim(-2.0 * max(reals), max(lin, 2.0 * right))
+        ax.set_xlabel("real part (1/s, symmetric log scale)")
+        ax.set_ylabel("imaginary part (rad/s)")
+        ax.legend(loc="best", frameon=False)
+        if title:
+            ax.set_title(title, loc="left")
+        return fig
+
+
+def plot_poles(
+    poles: Mapping[str, np.ndarray], path: str | Path, title: str | None = "Closed-loop eigenvalues"
+) -> Path:
+    """Write `pole_figure` as PNG to ``path``; return the path."""
+    return save(pole_figure(poles, title), path)
