@@ -33,9 +33,7 @@ def compiler() -> str:
     for cc in candidates:
         if cc and shutil.which(cc):
             return cc
-    raise CompilerError(
-        "no C compiler found: install one (Debian: apt-get install gcc) or set CC to its path"
-    )
+    raise CompilerError("no C compiler found: install one (Debian: apt-get install gcc) or set CC to its path")
 
 
 def cache_dir() -> Path:

@@ -17,7 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     from .cli import add_design_arguments
 
     p = sub.add_parser(
-        "simulate", help="run one closed loop and print its metrics",
+        "simulate",
+        help="run one closed loop and print its metrics",
         description="Simulate DESIGN's closed loop (plant + controller) and print the regulation metrics.",
     )
     add_design_arguments(p)
@@ -27,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=run_simulate)
 
     p = sub.add_parser(
-        "reproduce", help="reproduce the paper's Tables 2-4 and Figures 6-19",
+        "reproduce",
+        help="reproduce the paper's Tables 2-4 and Figures 6-19",
         description=(
             "Run SMC, ISMC and QISMC on the paper's two scenarios (without and with Delta A, Delta B), print "
             "Tables 2, 3 and 4 beside the paper's numbers, and write them (Markdown, JSON) with the figures."
@@ -47,8 +49,13 @@ def run_simulate(args: argparse.Namespace) -> int:
     print(format_table({design.name: m}, log_period=m.log_period))
     if args.json:
         payload = {k: getattr(m, k) for k in KEYS}
-        payload.update(log_period=m.log_period, conventions=conventions(m.log_period), status=result.status,
-                       design=design.name, dt=result.dt)
+        payload.update(
+            log_period=m.log_period,
+            conventions=conventions(m.log_period),
+            status=result.status,
+            design=design.name,
+            dt=result.dt,
+        )
         atomic_write(args.json, json.dumps(payload, indent=2))
     if args.plot:
         from .plotting import plot_run

@@ -103,7 +103,10 @@ class Controller:
         self._eta1 = ps.add("eta1", spec.eta1)
         self._epsilon = ps.add("epsilon", spec.epsilon)
         self._model = S.SurfaceModel(
-            A=ps.add("A", A, sparse=True), B=ps.add("B", B.reshape(-1), sparse=True), Ad=ps.add("Ad", Ad), Bd=ps.add("Bd", Bd.reshape(-1)),
+            A=ps.add("A", A, sparse=True),
+            B=ps.add("B", B.reshape(-1), sparse=True),
+            Ad=ps.add("Ad", Ad),
+            Bd=ps.add("Bd", Bd.reshape(-1)),
             ts=ps.add("ts", ts),
         )
         self.x = ca.SX.sym("x", NX)
@@ -133,18 +136,36 @@ class Controller:
             u1 = -self._rho * switching(s, sp.switching, self._epsilon) / ca.dot(G, m.B)
             u = u0 + u1
             return LawTerms(
-                u=u, u0=u0, u1=u1, s=s, zdot=S.ismc_zdot(x, u0, G, m),
-                z_next=S.ismc_znext(x, z, u, u0, u1, G, m, sp.integration), z0=S.ismc_z0(x0, G), b=one,
+                u=u,
+                u0=u0,
+                u1=u1,
+                s=s,
+                zdot=S.ismc_zdot(x, u0, G, m),
+                z_next=S.ismc_znext(x, z, u, u0, u1, G, m, sp.integration),
+                z0=S.ismc_z0(x0, G),
+                b=one,
             )
         # QISMC
         b = S.b_qismc(x, m.B, self._sigma, self._zeta0, self._zeta1)
         s = S.qismc_surface(x, z)
         n = norm(x)
-        u1 = -((self._lambda0 + self._lambda1 * n) * s + (self._eta0 + self._eta1 * n) * switching(s, sp.switching, self._epsilon)) / b
+        u1 = (
+            -(
+                (self._lambda0 + self._lambda1 * n) * s
+                + (self._eta0 + self._eta1 * n) * switching(s, sp.switching, self._epsilon)
+            )
+            / b
+        )
         u = u0 + u1
         return LawTerms(
-            u=u, u0=u0, u1=u1, s=s, zdot=S.qismc_zdot(x, u, b, u1, m),
-            z_next=S.qismc_znext(x, z, u, b, u1, m, sp.integration), z0=S.qismc_z0(x0), b=b,
+            u=u,
+            u0=u0,
+            u1=u1,
+            s=s,
+            zdot=S.qismc_zdot(x, u, b, u1, m),
+            z_next=S.qismc_znext(x, z, u, b, u1, m, sp.integration),
+            z0=S.qismc_z0(x0),
+            b=b,
         )
 
     # -- CasADi functions, parameters as the last input -------------------------------
@@ -163,7 +184,10 @@ class Controller:
                 f = ca.Function("derivative", [x, z, p], [t.zdot], ["x", "z", "p"], ["zdot"])
             elif which == "step":
                 f = ca.Function(
-                    "step", [x, z, p], [t.u, t.z_next, t.s, t.u0, t.u1], ["x", "z", "p"],
+                    "step",
+                    [x, z, p],
+                    [t.u, t.z_next, t.s, t.u0, t.u1],
+                    ["x", "z", "p"],
                     ["u", "z_next", "s", "u0", "u1"],
                 )
             elif which == "init":

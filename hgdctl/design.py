@@ -321,7 +321,9 @@ def _build(cls: type, raw: Any, section: str, source: str) -> Any:
         kwargs[key] = _coerce(value, hints[key], where, source)
         choices = _CHOICES.get((section, key))
         if choices and kwargs[key] not in choices:
-            raise DesignError(source, where, f"{value!r} is not one of {', '.join(choices)}" + _suggest(str(value), choices))
+            raise DesignError(
+                source, where, f"{value!r} is not one of {', '.join(choices)}" + _suggest(str(value), choices)
+            )
     return cls(**kwargs)
 
 
@@ -351,8 +353,12 @@ def _need(cond: bool, source: str, key: str, message: str) -> None:
 def validate(d: Design) -> None:
     """Check the whole design for consistency; raise `DesignError` on the first problem."""
     src = d.source
-    _need(re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", d.name) is not None, src, "name",
-          f"{d.name!r} is not a C identifier; use letters, digits and _ (e.g. 'paper_qismc')")
+    _need(
+        re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", d.name) is not None,
+        src,
+        "name",
+        f"{d.name!r} is not a C identifier; use letters, digits and _ (e.g. 'paper_qismc')",
+    )
     p, n, c, s = d.plant, d.nominal, d.controller, d.simulation
     _need(p.backlash_width >= 0, src, "plant.backlash_width", "must be >= 0 (rad)")
     _need(p.dphi_amplitude >= 0, src, "plant.dphi_amplitude", "must be >= 0 (rad)")
@@ -380,8 +386,12 @@ def validate(d: Design) -> None:
     _need(s.ts >= 0, src, "simulation.ts", "must be >= 0 (s); 0 is continuous time")
     _need(s.log_period <= s.horizon, src, "simulation.log_period", "must not exceed the horizon")
     if s.ts > 0:
-        _need(_is_multiple(s.log_period, s.ts), src, "simulation.log_period",
-              f"must be a multiple of simulation.ts = {s.ts:g} s")
+        _need(
+            _is_multiple(s.log_period, s.ts),
+            src,
+            "simulation.log_period",
+            f"must be a multiple of simulation.ts = {s.ts:g} s",
+        )
     v = d.verify
     _need(v.radius >= 0, src, "verify.radius", "must be > 0 (or 0 for the run's largest ||x||)")
     _need(v.epsilon1 > 0, src, "verify.epsilon1", "must be > 0, (33)")

@@ -24,15 +24,34 @@ SETTLING_BAND = 0.02
 STEADY_FRACTION = 0.10
 
 KEYS = (
-    "steady_state_error", "max_overshoot", "settling_time", "sum_u2", "sum_e2", "max_abs_u", "int_u2", "int_e2",
+    "steady_state_error",
+    "max_overshoot",
+    "settling_time",
+    "sum_u2",
+    "sum_e2",
+    "max_abs_u",
+    "int_u2",
+    "int_e2",
 )
 UNITS = {
-    "steady_state_error": "rad", "max_overshoot": "rad", "settling_time": "s", "sum_u2": "V^2", "sum_e2": "rad^2",
-    "max_abs_u": "V", "int_u2": "V^2 s", "int_e2": "rad^2 s",
+    "steady_state_error": "rad",
+    "max_overshoot": "rad",
+    "settling_time": "s",
+    "sum_u2": "V^2",
+    "sum_e2": "rad^2",
+    "max_abs_u": "V",
+    "int_u2": "V^2 s",
+    "int_e2": "rad^2 s",
 }
 LABELS = {
-    "steady_state_error": "ss err", "max_overshoot": "overshoot", "settling_time": "stable time",
-    "sum_u2": "Σu²", "sum_e2": "Σe²", "max_abs_u": "max|u|", "int_u2": "∫u²dt", "int_e2": "∫e²dt",
+    "steady_state_error": "ss err",
+    "max_overshoot": "overshoot",
+    "settling_time": "stable time",
+    "sum_u2": "Σu²",
+    "sum_e2": "Σe²",
+    "max_abs_u": "max|u|",
+    "int_u2": "∫u²dt",
+    "int_e2": "∫e²dt",
 }
 
 
@@ -75,7 +94,11 @@ class Metrics:
 
 
 def regulation_metrics(
-    time: np.ndarray, e: np.ndarray, u: np.ndarray, int_u2: float | None = None, int_e2: float | None = None,
+    time: np.ndarray,
+    e: np.ndarray,
+    u: np.ndarray,
+    int_u2: float | None = None,
+    int_e2: float | None = None,
     log_period: float | None = None,
 ) -> Metrics:
     """Score a regulation-to-zero run from sampled e(t) and u(t).

@@ -81,6 +81,11 @@ def design_nominal(spec: NominalSpec, sys: control.StateSpace, source: str = "<d
     damping = -poles.real / np.abs(poles)
     cl = control.ss(acl, B, sys.C, sys.D)
     return NominalDesign(
-        method=spec.method, K=K, poles=poles, damping=damping, beta0=0.0, beta1=float(np.linalg.norm(K)),
+        method=spec.method,
+        K=K,
+        poles=poles,
+        damping=damping,
+        beta0=0.0,
+        beta1=float(np.linalg.norm(K)),
         closed_loop=cl,
     )

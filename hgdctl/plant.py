@@ -190,8 +190,11 @@ class Plant:
     def function(self) -> ca.Function:
         """Return ``f(x, u, dphi, p) -> xdot`` as a CasADi Function."""
         return ca.Function(
-            "plant", [self.x, self.u, self.dphi, self.params.sym], [self.terms.xdot],
-            ["x", "u", "dphi", "p"], ["xdot"],
+            "plant",
+            [self.x, self.u, self.dphi, self.params.sym],
+            [self.terms.xdot],
+            ["x", "u", "dphi", "p"],
+            ["xdot"],
         )
 
     def dphi_sequence(self, n: int, period: float) -> np.ndarray:

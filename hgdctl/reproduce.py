@@ -48,8 +48,11 @@ TABLE4_KEYS = ("steady_state_error", "max_overshoot", "settling_time", "sum_e2")
 def paper_design(kind: str, uncertainty: bool = False) -> Design:
     """Return the built-in paper design of a controller kind (as ``designs/paper-<kind>.toml``)."""
     base = Design(name=f"paper_{kind}", description=f"Paper's {kind.upper()} scenario.")
-    over = [f"controller.kind={kind!r}", f"plant.uncertainty={'true' if uncertainty else 'false'}",
-            "simulation.dt=1e-6"]
+    over = [
+        f"controller.kind={kind!r}",
+        f"plant.uncertainty={'true' if uncertainty else 'false'}",
+        "simulation.dt=1e-6",
+    ]
     return base.replace([o.replace("'", '"') for o in over])
 
 
@@ -70,7 +73,11 @@ def _fmt(v: float) -> str:
 
 
 def _table(title: str, rows: dict[str, Metrics], paper: dict[str, tuple], log_period: float) -> str:
-    head = "| controller | " + " | ".join(f"{LABELS[k]} ({UNITS[k]})" for k in TABLE_KEYS) + " | ∫u²dt (V² s) | ∫e²dt (rad² s) |"
+    head = (
+        "| controller | "
+        + " | ".join(f"{LABELS[k]} ({UNITS[k]})" for k in TABLE_KEYS)
+        + " | ∫u²dt (V² s) | ∫e²dt (rad² s) |"
+    )
     lines = [f"### {title}", "", f"_{conventions(log_period)}_", "", head, "|---|" + "---|" * (len(TABLE_KEYS) + 2)]
     for kind in KINDS:
         m = rows[kind]
@@ -108,17 +115,28 @@ def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None
         r = simulate(design)
         results[unc][kind] = r
         scored[unc][kind] = metrics(r)
-        echo(f"[{i}/{len(plan)}] {design.name} {'with' if unc else 'without'} uncertainty: {r.status} "
-             f"(dt = {r.dt:.2g} s, {time.perf_counter() - t0:.1f} s)")
+        echo(
+            f"[{i}/{len(plan)}] {design.name} {'with' if unc else 'without'} uncertainty: {r.status} "
+            f"(dt = {r.dt:.2g} s, {time.perf_counter() - t0:.1f} s)"
+        )
     log_period = plan[0][1].simulation.log_period
     det = {k: deterioration(scored[False][k], scored[True][k]) for k in KINDS}
-    md = "\n\n".join([
-        "# hgdctl reproduction of the paper's Tables 2-4",
-        _table("Table 2 — without uncertainties", scored[False], PAPER_TABLES[False], log_period),
-        _table("Table 3 — with uncertainties (ΔA = 0.1 A, ΔB = [0, 7.4094, 0, 0])", scored[True],
-               PAPER_TABLES[True], log_period),
-        _table4(det),
-    ]) + "\n"
+    md = (
+        "\n\n".join(
+            [
+                "# hgdctl reproduction of the paper's Tables 2-4",
+                _table("Table 2 — without uncertainties", scored[False], PAPER_TABLES[False], log_period),
+                _table(
+                    "Table 3 — with uncertainties (ΔA = 0.1 A, ΔB = [0, 7.4094, 0, 0])",
+                    scored[True],
+                    PAPER_TABLES[True],
+                    log_period,
+                ),
+                _table4(det),
+            ]
+        )
+        + "\n"
+    )
     echo(md)
     data = {
         "conventions": conventions(log_period),
@@ -148,7 +166,7 @@ def notes_text() -> str:
         start = text.find("## Reproducing the paper")
         if start >= 0:
             end = text.find("\n## ", start + 5)
-            return text[start: end if end > 0 else None].strip() + "\n"
+            return text[start : end if end > 0 else None].strip() + "\n"
     return "See the README section 'Reproducing the paper'.\n"
 
 

@@ -201,8 +201,13 @@ class ClosedLoop:
         self.plant = Plant(design.plant)
         self.nominal: NominalDesign = design_nominal(design.nominal, self.plant.nominal_ss(), design.source)
         self.controller = Controller(
-            design.controller, self.nominal, self.plant.A, self.plant.B, np.array(design.nominal.C),
-            ts=design.simulation.ts, source=design.source,
+            design.controller,
+            self.nominal,
+            self.plant.A,
+            self.plant.B,
+            np.array(design.nominal.C),
+            ts=design.simulation.ts,
+            source=design.source,
         )
         self.n_plant = self.plant.params.sym.numel()
         self.n_ctrl = self.controller.params.sym.numel()
@@ -240,10 +245,12 @@ class ClosedLoop:
 
     def parameters_with(self, plant: dict | None = None, controller: dict | None = None) -> np.ndarray:
         """Return the parameter vector with named plant/controller entries replaced."""
-        return np.concatenate([
-            self.plant.params.with_values(**(plant or {})),
-            self.controller.params.with_values(**(controller or {})),
-        ])
+        return np.concatenate(
+            [
+                self.plant.params.with_values(**(plant or {})),
+                self.controller.params.with_values(**(controller or {})),
+            ]
+        )
 
     def spectral_radius(self, x: np.ndarray, z: float, p: np.ndarray | None = None) -> float:
         """Largest |eigenvalue| of the continuous closed loop's Jacobian at (x, z) (1/s)."""
@@ -268,9 +275,14 @@ class ClosedLoop:
                 _flatten("plant_step", self.plant_step),
             ]
             sizes = {
-                "SZ_ARG": max(f.sz_arg() for f in fns), "SZ_RES": max(f.sz_res() for f in fns),
-                "SZ_IW": max(f.sz_iw() for f in fns), "SZ_W": max(f.sz_w() for f in fns),
-                "NW": 7, "NXQ": 6, "NPC": self.n_plant + self.n_ctrl, "NPP": self.n_plant,
+                "SZ_ARG": max(f.sz_arg() for f in fns),
+                "SZ_RES": max(f.sz_res() for f in fns),
+                "SZ_IW": max(f.sz_iw() for f in fns),
+                "SZ_W": max(f.sz_w() for f in fns),
+                "NW": 7,
+                "NXQ": 6,
+                "NPC": self.n_plant + self.n_ctrl,
+                "NPP": self.n_plant,
             }
             defines = "".join(f"#define {k} {v}\n" for k, v in sizes.items())
             source = generate(fns, "hgdsim") + defines + _DRIVER
@@ -279,7 +291,15 @@ class ClosedLoop:
             lib.hgd_run_cont.argtypes = [_DBL, _DBL, _DBL, ctypes.c_long, ctypes.c_long, ctypes.c_double, _DBL]
             lib.hgd_run_sampled.restype = ctypes.c_int
             lib.hgd_run_sampled.argtypes = [
-                _DBL, _DBL, _DBL, ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_double, _DBL, _DBL,
+                _DBL,
+                _DBL,
+                _DBL,
+                ctypes.c_long,
+                ctypes.c_long,
+                ctypes.c_long,
+                ctypes.c_double,
+                _DBL,
+                _DBL,
             ]
             self._lib = lib
         return self._lib
@@ -331,13 +351,14 @@ class ClosedLoop:
             raise SimulationError(f"{self.design.source}: simulation.x0: must be finite, got {x0.tolist()}")
         h, n_log, m, n_sub = self.timing(dt)
         ct = self.controller
-        z0 = float(ct.function("init")(x0, p[self.n_plant:]))
+        z0 = float(ct.function("init")(x0, p[self.n_plant :]))
         rho_h = self.spectral_radius(x0, z0, p) * h
         if warn and rho_h > RK4_REAL_LIMIT:
             warnings.warn(
                 f"{self.design.source}: dt = {h:.3g} s is too coarse: |lambda_max| dt = {rho_h:.3g} at x0 exceeds "
                 f"RK4's limit {RK4_REAL_LIMIT}; use simulation.dt <= {RK4_REAL_LIMIT * h / rho_h:.2g}",
-                CoarseStepWarning, stacklevel=2,
+                CoarseStepWarning,
+                stacklevel=2,
             )
         if dphi is None:
             dphi = self.plant.dphi_sequence(n_log, sim.log_period)
@@ -356,11 +377,23 @@ class ClosedLoop:
             u, s, u0, u1 = L[:n].T
         else:
             law = ct.function("law").map(n)
-            u, u0, u1, s = (np.array(v).ravel() for v in law(W[:4], W[4:5], p[self.n_plant:]))
+            u, u0, u1, s = (np.array(v).ravel() for v in law(W[:4], W[4:5], p[self.n_plant :]))
         return SimResult(
-            time=np.arange(n) * sim.log_period, states=W[:4], u=u, u0=u0, u1=u1, e=W[0] / self.plant.r - W[2],
-            s=s, z=W[4], int_u2=float(W[5, -1]), int_e2=float(W[6, -1]), dt=h, ts=sim.ts,
-            log_period=sim.log_period, status="ok" if code == 0 else "diverged", rho_h=rho_h,
+            time=np.arange(n) * sim.log_period,
+            states=W[:4],
+            u=u,
+            u0=u0,
+            u1=u1,
+            e=W[0] / self.plant.r - W[2],
+            s=s,
+            z=W[4],
+            int_u2=float(W[5, -1]),
+            int_e2=float(W[6, -1]),
+            dt=h,
+            ts=sim.ts,
+            log_period=sim.log_period,
+            status="ok" if code == 0 else "diverged",
+            rho_h=rho_h,
             name=self.design.name,
         )
 

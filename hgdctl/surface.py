@@ -75,7 +75,9 @@ def ismc_zdot(x: ca.SX, u0: ca.SX, G: ca.SX, m: SurfaceModel) -> ca.SX:
     return ca.dot(G, m.A @ x + m.B * u0)
 
 
-def ismc_znext(x: ca.SX, z: ca.SX, u: ca.SX, u0: ca.SX, u1: ca.SX, G: ca.SX, m: SurfaceModel, integration: str) -> ca.SX:
+def ismc_znext(
+    x: ca.SX, z: ca.SX, u: ca.SX, u0: ca.SX, u1: ca.SX, G: ca.SX, m: SurfaceModel, integration: str
+) -> ca.SX:
     """z after one sample: G (xh - x) - Ts G B u1 accumulates (exact) or Euler."""
     if integration == "exact":
         xh = m.Ad @ x + m.Bd * u

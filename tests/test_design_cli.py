@@ -47,8 +47,9 @@ def test_shipped_paper_designs_equal_the_built_in_ones(kind: str) -> None:
 
 def test_simulate_json_has_the_metric_keys(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "m.json"
-    code, text, _ = _run(capsys, "simulate", str(DESIGNS / "paper-qismc.toml"), "--set", "simulation.horizon=0.01",
-                         "--json", str(out))
+    code, text, _ = _run(
+        capsys, "simulate", str(DESIGNS / "paper-qismc.toml"), "--set", "simulation.horizon=0.01", "--json", str(out)
+    )
     assert code == 0
     data = json.loads(out.read_text())
     assert set(KEYS) <= set(data) and "conventions" in data

@@ -9,7 +9,7 @@ import scipy.linalg
 
 from hgdctl.design import Design, load_design
 from hgdctl.metrics import metrics
-from hgdctl.simulate import RK4_REAL_LIMIT, AUTO_STEP_RATIO, CoarseStepWarning, closed_loop
+from hgdctl.simulate import AUTO_STEP_RATIO, RK4_REAL_LIMIT, CoarseStepWarning, closed_loop
 
 LINEAR = ["plant.friction=false", 'plant.backlash="none"', "plant.uncertainty=false"]
 #: Linear plant + linear feedback vs expm (relative to each state's peak).
