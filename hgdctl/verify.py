@@ -1,0 +1,694 @@
+"""[6] Gain verification: uncertainty bounds and the QISMC conditions A1-A3, (31), (33)-(36).
+
+Over a region of the state space (the ball ||x|| <= R or a box), the verifier derives
+sound upper bounds of the paper's Assumptions 1-3 from the same CasADi expressions the
+simulator runs (`Plant.terms`, `Controller.terms`):
+
+- xi1 = ||Delta A||_2 (spectral norm of the Jacobian of ``delta_a``, exact);
+- xi0 = sup ||friction + backlash + stiffness accelerations|| over the region, bounded
+  piece by piece (Karnopp friction never exceeds f_s(q), the spring correction never
+  exceeds its value at the largest torsion angle plus K1 (j + dphi_max));
+- zeta = ||Delta B|| (exact: Delta g does not depend on x);
+- beta1 = ||K||, beta0 = 0 (exact for the linear u0 = -K x).
+
+Sampling is used only to confirm the bounds on the real expressions (an unsound bound
+is an error) and to report how tight they are, never as the bound itself.
+
+The conditions are then checked over the whole region in closed form: they depend on
+x only through r = ||x|| (and x'g for (31)), so each is a polynomial or a rational
+function of r whose maximum over [0, R] is found exactly from its critical points.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .design import Design, DesignError, load_design, to_toml
+from .errors import HgdctlError
+from .output import atomic_write
+from .plant import spring_torque
+
+#: Default safety factor of `suggest`: every suggested gain is this times its smallest admissible value.
+SAFETY = 1.2
+#: Relative slack allowed between a sampled value and its certified bound (floating-point rounding).
+SOUNDNESS_RTOL = 1e-9
+#: With Delta g = 0 the strict zeta0, zeta1 > 0 of Assumption 2 have no smallest value; `suggest`
+#: takes zeta0 = ZETA_FLOOR ||g|| and zeta1 = ZETA_FLOOR ||g|| / R.
+ZETA_FLOOR = 1e-6
+#: Seed of the sample points that confirm the bounds.
+SAMPLE_SEED = 0
+
+CONDITION_IDS = ("A1", "A2", "A3", "33", "34", "35", "36", "31")
+
+
+class VerifyError(HgdctlError):
+    """The verification cannot run on this design (wrong controller, unusable region, non-finite bound)."""
+
+
+@dataclass(frozen=True)
+class Bound:
+    """One scalar of Assumptions 1-3 and how it was obtained."""
+
+    value: float
+    method: str
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The bounds of Assumptions 1-3 over the region.
+
+    ``xi0``, ``xi1``: ||Delta f|| <= xi1 ||x|| + xi0 (rad/s^2, 1/s^2); ``zeta0``, ``zeta1``:
+    the smallest zeta with ||Delta g|| <= zeta1 ||x|| + zeta0 (compare with the design's
+    own zeta0, zeta1 of b(x)); ``beta0``, ``beta1``: |u0| <= beta0 + beta1 ||x|| (V, V per unit).
+    """
+
+    xi0: Bound
+    xi1: Bound
+    zeta0: Bound
+    zeta1: Bound
+    beta0: Bound
+    beta1: Bound
+
+
+@dataclass(frozen=True)
+class Region:
+    """The state-space region of the verification."""
+
+    kind: str
+    """``radius`` (||x|| <= radius) or ``box`` (|x_i| <= box_i)."""
+    radius: float
+    """Largest ||x|| in the region (the box's corner norm for a box)."""
+    box: tuple[float, ...] = ()
+    source: str = ""
+    """How the region was chosen (design key or the simulated run)."""
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One condition of the paper, checked over the whole region."""
+
+    id: str
+    """``A1``, ``A2``, ``A3``, ``33``, ``34``, ``35``, ``36`` or ``31``."""
+    holds: bool
+    margin: float
+    """Slack of the worst case (>= 0 when it holds), in the units of the condition's left side."""
+    worst_case: dict[str, Any]
+    """Where the margin is attained: ``norm_x`` (||x||) and, where one point is meant, ``x``."""
+    min_gain: dict[str, float] | None
+    """The smallest gain(s) that satisfy the condition, or None when no gain can."""
+    method: str
+    text: str
+    """The condition as the paper states it, and what was found."""
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """The verdict of `verify` on one design."""
+
+    design: str
+    digest: str
+    region: Region
+    bounds: Bounds
+    conditions: list[Condition]
+    all_hold: bool
+    """Every condition holds (the command's exit code is 0 only then)."""
+    reaching: bool
+    """The reaching law s*ds/dt <= -epsilon1 s^2 - epsilon2 |s| is proven over the region: the bound
+    parts of A1-A3 and (33)-(36) hold (the "<= ||f||", "<= ||g||" parts and (31) are not needed)."""
+    gains: dict[str, float]
+    notes: list[str] = field(default_factory=list)
+    elapsed: float = 0.0
+    """Wall time of the verification (s), the simulated run included."""
+
+    def condition(self, cid: str) -> Condition:
+        """Return the condition with this id."""
+        return next(c for c in self.conditions if c.id == cid)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the report as plain data (JSON ready)."""
+        return asdict(self)
+
+
+# -- the numbers the conditions need ---------------------------------------------------
+@dataclass(frozen=True)
+class Model:
+    """Numeric pieces of (15) on the region: f = A x, g, Delta f = dA x + torques, Delta g, u0 = -K x."""
+
+    A: np.ndarray
+    g: np.ndarray
+    dA: np.ndarray
+    dg: np.ndarray
+    K: np.ndarray
+    xi0: Bound
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The QISMC gains of (19), (32) and the approach rates of (33), (35)."""
+
+    sigma: float
+    zeta0: float
+    zeta1: float
+    lambda0: float
+    lambda1: float
+    eta0: float
+    eta1: float
+    epsilon1: float
+    epsilon2: float
+
+
+def _poly_max(coeffs: list[float], R: float) -> tuple[float, float]:
+    """Return (max, argmax) of the polynomial sum c_k r^k over [0, R], from its critical points."""
+    p = np.polynomial.Polynomial(coeffs)
+    cands = [0.0, R]
+    if len(coeffs) > 2:
+        cands += [float(c.real) for c in p.deriv().roots() if abs(c.imag) < 1e-12 and 0.0 < c.real < R]
+    vals = [float(p(c)) for c in cands]
+    i = int(np.argmax(vals))
+    return vals[i], cands[i]
+
+
+def bounds_of(model: Model) -> Bounds:
+    """Return the bounds of Assumptions 1-3 from the model's linear pieces and its xi0."""
+    beta0 = 0.0
+    return Bounds(
+        xi0=model.xi0,
+        xi1=Bound(float(np.linalg.norm(model.dA, 2)), "exact: spectral norm ||Delta A||_2, Delta A = d(delta_a)/dx"),
+        zeta0=Bound(float(np.linalg.norm(model.dg)), "exact: ||Delta B||_2 (Delta g does not depend on x)"),
+        zeta1=Bound(0.0, "exact: Delta g does not depend on x"),
+        beta0=Bound(beta0, "exact: u0 = -K x is linear, u0(0) = 0"),
+        beta1=Bound(float(np.linalg.norm(model.K)), "exact: |K x| <= ||K|| ||x||, attained along K"),
+    )
+
+
+def _gamma_extremes(g: np.ndarray, dg: np.ndarray, k: Gains, R: float) -> tuple[float, float, float, float]:
+    """Return (min, argmin r, max, argmax r) of Gamma (26) over ||x|| <= R, in closed form.
+
+    With Delta g = c g and t = x'g in [-||g|| r, ||g|| r], sigma' = sigma + zeta0 r + zeta1 r^2:
+    Gamma = (sigma' + |t| - t) / (sigma' + |t| + c t). On each sign of t it is monotone in |t|
+    (for -1 < c < 1), so the extremes are at |t| = ||g|| r, and r / sigma'(r) peaks at
+    r* = sqrt(sigma / zeta1): the candidates are r in {0, r*, R}.
+    """
+    G = float(np.linalg.norm(g))
+    c = float(dg @ g) / G**2 if G > 0 else 0.0
+    if not np.allclose(dg, c * g, rtol=1e-12, atol=1e-12 * max(G, 1.0)) or not -1.0 < c < 1.0:
+        raise VerifyError(f"(31): closed form needs Delta g = c g with |c| < 1; here c = {c:.3g}")
+    rs = [0.0, R]
+    if k.zeta1 > 0 and 0 < math.sqrt(k.sigma / k.zeta1) < R:
+        rs.append(math.sqrt(k.sigma / k.zeta1))
+    lo, hi = (math.inf, 0.0), (-math.inf, 0.0)
+    for r in rs:
+        sp = k.sigma + k.zeta0 * r + k.zeta1 * r**2
+        for t in (-G * r, 0.0, G * r):
+            gam = (sp + abs(t) - t) / (sp + abs(t) + c * t)
+            lo = min(lo, (gam, r))
+            hi = max(hi, (gam, r))
+    return lo[0], lo[1], hi[0], hi[1]
+
+
+def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]]:
+    """Return the bounds and every condition of the paper over ||x|| <= R, in closed form.
+
+    Pure numbers: usable for any nominal (A, g) with bounded mismatched uncertainty.
+    """
+    b = bounds_of(model)
+    k = gains
+    xi0, xi1, beta0, beta1 = b.xi0.value, b.xi1.value, b.beta0.value, b.beta1.value
+    dgn, gn = b.zeta0.value, float(np.linalg.norm(model.g))
+    out: list[Condition] = []
+
+    # A1: ||Delta f|| <= xi1 ||x|| + xi0 <= ||f||. min ||A x|| on ||x|| = r is s_min(A) r (exact).
+    smin = float(np.linalg.svd(model.A, compute_uv=False)[-1])
+    slope = smin - xi1
+    m_f, r_f = (-xi0, 0.0) if slope >= 0 else (slope * R - xi0, R)
+    where = ""
+    if m_f < 0:
+        where = (
+            f"; '<= ||f||' fails for ||x|| < {xi0 / slope:.4g}"
+            if slope > 0
+            else "; '<= ||f||' fails on the whole region"
+        )
+    out.append(
+        Condition(
+            "A1",
+            m_f >= 0,
+            m_f,
+            {"norm_x": r_f},
+            None,
+            f"bound: {b.xi0.method}; {b.xi1.method}; '<= ||f||': exact, min ||Ax|| = s_min(A) ||x||, "
+            f"s_min(A) = {smin:.6g}",
+            f"||Delta f|| <= xi1 ||x|| + xi0 <= ||f(x)||, xi0, xi1 > 0: xi0 = {xi0:.6g}, xi1 = {xi1:.6g} "
+            f"(a zero bound may be raised to any positive value){where}",
+        )
+    )
+
+    # A2: ||Delta g|| <= zeta1 ||x|| + zeta0 <= ||g||, zeta0, zeta1 > 0, with the design's zeta of b(x).
+    m_low = min(k.zeta0 - dgn, k.zeta0 + k.zeta1 * R - dgn)
+    r_low = 0.0 if k.zeta0 - dgn <= k.zeta0 + k.zeta1 * R - dgn else R
+    m_up = min(gn - k.zeta0, gn - k.zeta0 - k.zeta1 * R)
+    positive = k.zeta0 > 0 and k.zeta1 > 0
+    margin, r_w = (m_low, r_low) if m_low <= m_up else (m_up, R)
+    if positive is False and margin >= 0:
+        margin = min(k.zeta0, k.zeta1)
+    fails = [
+        s
+        for s, bad in (
+            ("||Delta g|| > zeta1 ||x|| + zeta0", m_low < 0),
+            ("zeta1 ||x|| + zeta0 > ||g||", m_up < 0),
+            ("zeta0, zeta1 not both > 0", not positive),
+        )
+        if bad
+    ]
+    out.append(
+        Condition(
+            "A2",
+            not fails,
+            margin,
+            {"norm_x": r_w},
+            {"zeta0": dgn, "zeta1_max": (gn - dgn) / R if R > 0 else math.inf},
+            f"{b.zeta0.method}; ||g|| = {gn:.6g}",
+            f"||Delta g|| <= zeta1 ||x|| + zeta0 <= ||g||, zeta0, zeta1 > 0: ||Delta g|| = {dgn:.6g}, design "
+            f"zeta0 = {k.zeta0:g}, zeta1 = {k.zeta1:g}" + (f"; violated: {'; '.join(fails)}" if fails else ""),
+        )
+    )
+
+    # A3: |u0| <= beta0 + beta1 ||x||: tight by construction (Cauchy-Schwarz).
+    xk = (R * model.K / np.linalg.norm(model.K)).tolist() if np.linalg.norm(model.K) > 0 else None
+    out.append(
+        Condition(
+            "A3",
+            True,
+            0.0,
+            {"norm_x": R, "x": xk},
+            None,
+            f"{b.beta0.method}; {b.beta1.method}",
+            f"|u0| <= beta0 + beta1 ||x||, beta0, beta1 > 0: beta0 = {beta0:g}, beta1 = {beta1:.6g} (tight; "
+            "a zero bound may be raised to any positive value)",
+        )
+    )
+
+    # (33), (35): gain >= epsilon (sigma + zeta0 r + zeta1 r^2) / sigma; (36): eta1 >= (sigma delta)^-1 [...].
+    quad = [k.sigma, k.zeta0, k.zeta1]
+    for cid, name, eps, gain in (("33", "lambda0", k.epsilon1, k.lambda0), ("35", "eta0", k.epsilon2, k.eta0)):
+        need, r_n = _poly_max([eps * c / k.sigma for c in quad], R)
+        out.append(
+            Condition(
+                cid,
+                gain >= need,
+                gain - need,
+                {"norm_x": r_n},
+                {name: need},
+                "exact: maximum of a polynomial in ||x|| over [0, R] at its critical points",
+                f"{name} >= epsilon (zeta1 ||x||^2 + zeta0 ||x|| + sigma) / sigma: {name} = {gain:g}, "
+                f"needs {need:.6g} at ||x|| = {r_n:.6g}",
+            )
+        )
+    out.append(
+        Condition(
+            "34",
+            k.lambda1 >= 0,
+            k.lambda1,
+            {"norm_x": 0.0},
+            {"lambda1": 0.0},
+            "exact",
+            f"lambda1 >= 0: lambda1 = {k.lambda1:g}",
+        )
+    )
+    bracket = np.polynomial.Polynomial(
+        [xi0 + k.zeta0 * beta0, xi1 + k.zeta0 * beta1 + k.zeta1 * beta0, k.zeta1 * beta1]
+    )
+    rhs = np.polynomial.Polynomial([c / k.sigma for c in quad]) * bracket
+    need36, r36 = _poly_max(list(rhs.coef), R)
+    out.append(
+        Condition(
+            "36",
+            k.eta1 >= need36,
+            k.eta1 - need36,
+            {"norm_x": r36},
+            {"eta1": need36},
+            "exact: maximum of a polynomial in ||x|| over [0, R] at its critical points, with the bounds above",
+            f"eta1 >= (sigma delta)^-1 [xi0 + zeta0 beta0 + (xi1 + zeta0 beta1 + zeta1 beta0) ||x|| + zeta1 beta1 "
+            f"||x||^2]: eta1 = {k.eta1:g}, needs {need36:.6g} at ||x|| = {r36:.6g}",
+        )
+    )
+
+    # (31): 0 < Gamma <= 1 with Gamma = (b - x'g) / (b + x'Delta g), (26).
+    gmin, rmin, gmax, rmax = _gamma_extremes(model.g, model.dg, k, R)
+    m31 = min(gmin, 1.0 - gmax)
+    at = rmax if 1.0 - gmax <= gmin else rmin
+    xw = (-at * model.g / np.linalg.norm(model.g)).tolist() if 1.0 - gmax <= gmin else None
+    out.append(
+        Condition(
+            "31",
+            gmin > 0 and gmax <= 1.0,
+            m31,
+            {"norm_x": at, "x": xw},
+            None,
+            "exact: Gamma of (26) at its extremes over ||x|| <= R (Delta g = c g)",
+            f"0 < Gamma <= 1: Gamma in [{gmin:.6g}, {gmax:.6g}]; Gamma <= 1 means x'(g + Delta g) >= 0, which no "
+            "gain of b(x) can give where x'g < 0 (the paper's (28) holds only for x'g >= 0)",
+        )
+    )
+    out.sort(key=lambda c: CONDITION_IDS.index(c.id))
+    for c in out:
+        if not math.isfinite(c.margin):
+            raise VerifyError(f"condition ({c.id}): non-finite margin {c.margin}; check the design's numbers")
+    return b, out
+
+
+# -- from a design ---------------------------------------------------------------------
+def _region(design: Design, echo: Any = None) -> Region:
+    v, src = design.verify, design.source
+    if v.box:
+        if min(v.box) <= 0:
+            raise DesignError(src, "verify.box", "every half-width must be > 0")
+        return Region("box", float(np.linalg.norm(v.box)), tuple(v.box), "verify.box")
+    if v.radius > 0:
+        return Region("radius", v.radius, (), "verify.radius")
+    from .simulate import simulate
+
+    result = simulate(design)
+    if result.status != "ok":
+        raise VerifyError(f"{src}: verify.radius: the simulated run {result.status}; set verify.radius > 0 explicitly")
+    R = float(np.max(np.linalg.norm(result.states, axis=0)))
+    if not R > 0:
+        raise VerifyError(f"{src}: verify.radius: the simulated run stays at x = 0; set verify.radius > 0")
+    return Region("radius", R, (), f"largest ||x|| of the simulated run (logged every {result.log_period:g} s)")
+
+
+def _state_limits(region: Region) -> np.ndarray:
+    """Largest |x_i| in the region, per state."""
+    return np.array(region.box) if region.kind == "box" else np.full(4, region.radius)
+
+
+def _xi0(plant: Any, region: Region) -> Bound:
+    """Certified sup over the region of ||friction + spring-correction accelerations||."""
+    spec, pv = plant.spec, plant.params.value
+    lim = _state_limits(region)
+    ks = pv("K_s").ravel()
+    scale = float(pv("friction_scale").ravel()[0])
+    ratio = float(pv("static_ratio").ravel()[0])
+
+    def coulomb_max(coef: np.ndarray, qmax: float) -> float:
+        # |Karnopp friction| <= f_s = ratio * |f_c(q)| in every branch; max of |quadratic| over [-qmax, qmax].
+        poly = np.polynomial.Polynomial(coef[::-1])  # coef = [s1, s2, s3] of s1 q^2 + s2 q + s3
+        cands = [-qmax, qmax] + [float(r) for r in poly.deriv().roots() if abs(r) <= qmax]
+        return ratio * scale * max(abs(float(poly(c))) for c in cands)
+
+    f_m = coulomb_max(pv("motor_friction").ravel(), lim[0])
+    f_l = coulomb_max(pv("load_friction").ravel(), lim[2])
+    inv_r = 1.0 / plant.r
+    theta_max = math.hypot(inv_r, 1.0) * region.radius if region.kind == "radius" else lim[0] * inv_r + lim[2]
+    gap = 0.0
+    if spec.backlash != "none":
+        gap = float(pv("backlash_width").ravel()[0]) + spec.dphi_amplitude
+    # t_nl = [T_s(th_eff) - K1 th_eff] + K1 (th_eff - th), |th_eff - th| <= j + dphi_max, |th_eff| <= a_max.
+    a_max = theta_max + gap
+    t_break = pv("T_break").ravel()
+    a = ca.SX.sym("a")
+    excess = ca.Function("excess", [a], [spring_torque(a, ca.DM(ks), ca.DM(t_break), spec.stiffness) - ks[0] * a])
+    th1 = t_break[0] / ks[0]
+    th2 = th1 + (t_break[1] - t_break[0]) / ks[1]
+    cands = [c for c in (0.0, th1, th2, a_max) if c <= a_max]
+    t_nl = max(abs(float(excess(c))) for c in cands) + ks[0] * gap
+    coupling = float(getattr(plant, "_motor_coupling", 1.0))
+    row_m = (f_m + coupling * t_nl) * float(pv("inv_J_m").ravel()[0])
+    row_l = (t_nl + f_l) * float(pv("inv_J_l").ravel()[0])
+    value = math.hypot(row_m, row_l)
+    return Bound(
+        value,
+        (
+            "analytic: |Karnopp friction| <= f_s(q) max over |q| in the region, |spring correction| <= "
+            "max|T_s(a) - K1 a| (catalog breakpoints, |a| <= |theta|max + j + dphi_max) + K1 (j + dphi_max), "
+            f"divided by J (motor {row_m:.4g}, load {row_l:.4g} rad/s^2)"
+        ),
+    )
+
+
+def _sample_points(region: Region, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Points of the region (4, n): uniform in the ball or box, a quarter of them at rest (sticking)."""
+    if region.kind == "box":
+        x = rng.uniform(-1, 1, (4, n)) * np.array(region.box)[:, None]
+    else:
+        d = rng.standard_normal((4, n))
+        x = d / np.linalg.norm(d, axis=0) * region.radius * rng.uniform(0, 1, n) ** 0.25
+    x[[1, 3], : n // 4] = 0.0
+    return x
+
+
+def _gains(design: Design) -> Gains:
+    c, v = design.controller, design.verify
+    return Gains(c.sigma, c.zeta0, c.zeta1, c.lambda0, c.lambda1, c.eta0, c.eta1, v.epsilon1, v.epsilon2)
+
+
+def _validate(design: Design) -> None:
+    src, c = design.source, design.controller
+    if c.kind != "qismc":
+        applies = {
+            "smc": "Assumptions 1-3 bound the uncertainty of any design, but (31) and (33)-(36) are the QISMC "
+            "law's; SMC needs eta > ||C|| (||Delta f|| + ||Delta g|| |u|) instead",
+            "ismc": "Assumptions 1-3 bound the uncertainty, but (31) and (33)-(36) are the QISMC law's; "
+            "ISMC needs rho above the matched part of the uncertainty instead",
+            "none": "there is no sliding layer to verify",
+        }[c.kind]
+        raise DesignError(
+            src,
+            "controller.kind",
+            f"verify checks the QISMC conditions only, got {c.kind!r} ({applies}); use --set controller.kind=qismc",
+        )
+    for key in ("zeta0", "zeta1"):
+        if getattr(c, key) < 0:
+            raise DesignError(src, f"controller.{key}", "must be >= 0 so that b(x) >= sigma > 0, (19)")
+    if design.verify.samples < 1:
+        raise DesignError(src, "verify.samples", "must be >= 1")
+
+
+def verify(design: Design) -> VerifyReport:
+    """Derive the bounds and check A1-A3, (31), (33)-(36) of a QISMC design over its region.
+
+    Parameters
+    ----------
+    design : Design
+        A QISMC design; ``[verify]`` gives the region (``radius`` or ``box``, radius 0 meaning
+        the largest ||x|| of the design's simulated run) and epsilon1, epsilon2.
+
+    Returns
+    -------
+    VerifyReport
+
+    Raises
+    ------
+    DesignError, VerifyError
+        Bad input: not QISMC, negative zeta, an empty region, a non-finite bound.
+    """
+    t0 = time.perf_counter()
+    _validate(design)
+    from .simulate import closed_loop
+
+    region = _region(design)
+    cl = closed_loop(design)
+    plant, ctrl = cl.plant, cl.controller
+    pp, pc = plant.params.values, ctrl.params.values
+    x, u, dphi, terms = plant.x, plant.u, plant.dphi, plant.terms
+    lin = ca.Function(
+        "lin",
+        [x, u, dphi, plant.params.sym],
+        [ca.jacobian(terms.nominal, x), ca.jacobian(terms.nominal, u), ca.jacobian(terms.delta_a, x), terms.delta_b],
+    )
+    for name, expr in (("delta_a", terms.delta_a), ("u0", ctrl.terms.u0)):
+        var = x if name == "delta_a" else ctrl.x
+        if ca.depends_on(ca.jacobian(expr, var), var):
+            raise VerifyError(f"{design.source}: {name} is not linear in x; the closed-form bounds need it")
+    zero = np.zeros(4)
+    A, g, dA, dg = (np.array(v) for v in lin(zero, 0.0, 0.0, pp))
+    K = -np.array(ca.Function("K", [ctrl.x, ctrl.params.sym], [ca.jacobian(ctrl.terms.u0, ctrl.x)])(zero, pc))
+    model = Model(A=A, g=g.ravel(), dA=dA, dg=dg.ravel(), K=K.ravel(), xi0=_xi0(plant, region))
+    bounds, conds = check(model, _gains(design), region.radius)
+    for b in asdict(bounds).values():
+        if not math.isfinite(b["value"]):
+            raise VerifyError(f"{design.source}: a bound is not finite ({b['method']}); reduce the region")
+
+    notes = [_confirm(design, cl, region, bounds, conds)]
+    if region.kind == "box":
+        notes.append(f"box region: the conditions are checked for ||x|| up to the box corner {region.radius:.6g}")
+    if design.plant.u_max > 0:
+        notes.append("plant.u_max > 0: the voltage limit is not an uncertainty of the form (15); it is not covered")
+    reaching_ids = ("33", "34", "35", "36")
+    a2 = next(c for c in conds if c.id == "A2")
+    a2_bound = a2.min_gain is not None and design.controller.zeta0 >= a2.min_gain["zeta0"]
+    reaching = a2_bound and all(c.holds for c in conds if c.id in reaching_ids)
+    return VerifyReport(
+        design=design.name,
+        digest=design.digest(),
+        region=region,
+        bounds=bounds,
+        conditions=conds,
+        all_hold=all(c.holds for c in conds),
+        reaching=reaching,
+        gains=asdict(_gains(design)),
+        notes=notes,
+        elapsed=time.perf_counter() - t0,
+    )
+
+
+def _confirm(design: Design, cl: Any, region: Region, bounds: Bounds, conds: list[Condition]) -> str:
+    """Evaluate the real expressions on sample points: every sample must respect its bound."""
+    plant, ctrl = cl.plant, cl.controller
+    n = design.verify.samples
+    rng = np.random.default_rng(SAMPLE_SEED)
+    xs = _sample_points(region, n, rng)
+    amp = design.plant.dphi_amplitude if design.plant.backlash != "none" else 0.0
+    us = rng.uniform(-1, 1, n) * (bounds.beta1.value * region.radius + 1.0)
+    ds = rng.uniform(-1, 1, n) * amp
+    t = plant.terms
+    df = ca.Function("df", [plant.x, plant.u, plant.dphi, plant.params.sym], [ca.norm_2(t.delta_a + t.torques)])
+    vals = np.array(df.map(n)(xs, us[None, :], ds[None, :], plant.params.values)).ravel()
+    nx = np.linalg.norm(xs, axis=0)
+    bound = bounds.xi1.value * nx + bounds.xi0.value
+    ratio = vals / bound if bounds.xi0.value > 0 else np.where(bound > 0, vals / np.maximum(bound, 1e-300), 0.0)
+    if np.any(vals > bound * (1 + SOUNDNESS_RTOL) + 1e-300):
+        i = int(np.argmax(vals - bound))
+        raise VerifyError(f"internal: ||Delta f|| = {vals[i]:.6g} > bound {bound[i]:.6g} at x = {xs[:, i]}")
+    # Gamma of (26) with the controller's own b(x): no sample may exceed the closed-form extremes.
+    b = ctrl.terms.b
+    g, dg = (
+        np.array(v).ravel()
+        for v in ca.Function("gd", [plant.params.sym], [ca.jacobian(t.nominal, plant.u), t.delta_b])(
+            plant.params.values
+        )
+    )
+    xc = ctrl.x
+    gam = ca.Function("gamma", [xc, ctrl.params.sym], [(b - ca.dot(xc, g)) / (b + ca.dot(xc, dg))])
+    worst = next(c for c in conds if c.id == "31").worst_case.get("x")
+    pts = xs if worst is None else np.column_stack([xs, worst])
+    gv = np.array(gam.map(pts.shape[1])(pts, ctrl.params.values)).ravel()
+    lo, hi = _gamma_extremes(g, dg, _gains(design), region.radius)[::2]
+    tol = SOUNDNESS_RTOL * max(1.0, hi)
+    if gv.min() < lo - tol or gv.max() > hi + tol:
+        raise VerifyError(f"internal: sampled Gamma in [{gv.min():.6g}, {gv.max():.6g}] outside [{lo:.6g}, {hi:.6g}]")
+    return (
+        f"confirmed on {n} sample points (seed {SAMPLE_SEED}) with the simulator's expressions: "
+        f"max ||Delta f|| / (xi1 ||x|| + xi0) = {ratio.max():.3g}; sampled Gamma in [{gv.min():.4g}, "
+        f"{gv.max():.4g}]"
+    )
+
+
+def suggest(design: Design, safety: float = SAFETY, report: VerifyReport | None = None) -> Design:
+    """Return the design with the smallest admissible QISMC gains times ``safety``, over the same region.
+
+    zeta0 = safety ||Delta g|| (or ZETA_FLOOR ||g|| when Delta g = 0, since zeta0 > 0 is strict),
+    zeta1 = ZETA_FLOOR ||g|| / R (strictly positive, nearly zero: zeta1 raises (33), (35), (36) by R^2),
+    then lambda0, eta0, eta1 = safety times the minima of (33), (35), (36) with these zeta, and
+    lambda1 = max(lambda1, 0). The region is frozen into ``verify.radius`` (or kept as the box).
+    """
+    if not (math.isfinite(safety) and safety >= 1.0):
+        raise HgdctlError(f"--safety: must be >= 1, got {safety!r}")
+    rep = report or verify(design)
+    R = rep.region.radius
+    gn = float(np.linalg.norm(np.array(_model_g(design))))
+    dgn = rep.bounds.zeta0.value
+    zeta0 = safety * dgn if dgn > 0 else ZETA_FLOOR * gn
+    zeta1 = ZETA_FLOOR * gn / R
+    c = design.controller
+    tmp = design.replace(
+        {"controller.zeta0": zeta0, "controller.zeta1": zeta1, "verify.radius": R}
+        if rep.region.kind == "radius"
+        else {"controller.zeta0": zeta0, "controller.zeta1": zeta1}
+    )
+    # The minima of (33), (35), (36) depend on zeta: read them from the check with the new zeta.
+    again = verify(tmp)
+    mins = {name: v for c in again.conditions if c.id in ("33", "35", "36") for name, v in c.min_gain.items()}
+    over = {f"controller.{name}": safety * v for name, v in mins.items()}
+    over["controller.lambda1"] = max(c.lambda1, 0.0)
+    over["description"] = (
+        f"{design.description} Gains suggested by hgdctl verify (safety {safety:g}) over ||x|| <= {R:.6g}."
+    ).strip()
+    return tmp.replace(over)
+
+
+def _model_g(design: Design) -> np.ndarray:
+    from .simulate import closed_loop
+
+    return closed_loop(design).plant.B.ravel()
+
+
+# -- command line ----------------------------------------------------------------------
+def format_report(rep: VerifyReport) -> str:
+    """Return the report as readable text: region, bounds, the conditions table, notes."""
+    r = rep.region
+    lines = [
+        f"{rep.design}: QISMC gain verification over "
+        + (
+            f"||x|| <= {r.radius:.6g} ({r.source})"
+            if r.kind == "radius"
+            else f"the box |x_i| <= {list(r.box)} (||x|| <= {r.radius:.6g})"
+        ),
+        "",
+        "bounds:",
+    ]
+    for name, b in asdict(rep.bounds).items():
+        lines.append(f"  {name:6s} = {b['value']:<12.6g} {b['method']}")
+    lines += ["", "| id | holds | margin | worst case ||x|| | min gain | condition |", "|---|---|---|---|---|---|"]
+    for c in rep.conditions:
+        mg = ", ".join(f"{k} {v:.6g}" for k, v in c.min_gain.items()) if c.min_gain else "-"
+        lines.append(
+            f"| {c.id} | {'yes' if c.holds else 'NO'} | {c.margin:.6g} | {c.worst_case['norm_x']:.6g} "
+            f"| {mg} | {c.text} |"
+        )
+    lines += [""] + [f"note: {n}" for n in rep.notes]
+    verdict = (
+        "all conditions hold" if rep.all_hold else "violated: " + ", ".join(c.id for c in rep.conditions if not c.holds)
+    )
+    lines.append(
+        f"{verdict}; reaching law proven over the region: {'yes' if rep.reaching else 'no'} ({rep.elapsed:.2f} s)"
+    )
+    return "\n".join(lines)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``verify``."""
+    from .cli import add_design_arguments
+
+    p = sub.add_parser(
+        "verify",
+        help="check Assumptions 1-3 and the gain conditions (31), (33)-(36) of a QISMC design",
+        description=(
+            "Derive the uncertainty bounds xi, zeta, beta of DESIGN over its region ([verify] radius or box; "
+            "radius 0 = the largest ||x|| of the simulated run) and check Assumptions 1-3, (31), (33)-(36). "
+            "Exit 0 when all hold, 1 when any is violated, 2 on bad input."
+        ),
+    )
+    add_design_arguments(p)
+    p.add_argument("--json", metavar="FILE", help="write the report (bounds, region, conditions) as JSON")
+    p.add_argument("--suggest", metavar="FILE", help="write a design with the smallest admissible gains x --safety")
+    p.add_argument("--safety", type=float, default=SAFETY, help="safety factor of --suggest (default: %(default)s)")
+    p.set_defaults(handler=run_verify)
+
+
+def run_verify(args: argparse.Namespace) -> int:
+    """Handle ``hgdctl verify``."""
+    if args.suggest and not (math.isfinite(args.safety) and args.safety >= 1.0):
+        raise HgdctlError(f"--safety: must be >= 1, got {args.safety!r}")
+    design = load_design(args.design, args.overrides)
+    rep = verify(design)
+    print(format_report(rep))
+    suggested = suggest(design, args.safety, rep) if args.suggest else None
+    if args.json:
+        atomic_write(args.json, json.dumps(rep.to_dict(), indent=2))
+    if suggested is not None:
+        atomic_write(args.suggest, to_toml(suggested))
+        c = suggested.controller
+        print(
+            f"suggested (safety {args.safety:g}): zeta0 = {c.zeta0:.6g}, zeta1 = {c.zeta1:.6g}, "
+            f"lambda0 = {c.lambda0:.6g}, lambda1 = {c.lambda1:g}, eta0 = {c.eta0:.6g}, eta1 = {c.eta1:.6g} "
+            f"-> {args.suggest}"
+        )
+    return 0 if rep.all_hold else 1
