@@ -634,7 +634,7 @@ def _run_dask(
         client.submit(run_batch, data, source, digest, seed, b, pure=False, retries=2) for b in _batches(todo, size)
     ]
     try:
-        for f in as_completed(futures):
+        for f in as_completed(futures, loop=client.loop):
             try:
                 rows = f.result()
             except HgdctlError:
