@@ -209,12 +209,6 @@ class Explorer:
         """
         t0 = time.perf_counter()
         design = self.variant(nominal, controller)
-        unknown = sorted(set(controller or {}) - set(RUNTIME_GAINS) - set(STRUCTURAL))
-        if unknown:
-            raise HgdctlError(
-                f"{design.source}: controller.{unknown[0]}: not a gain of the sliding layer; "
-                f"use one of {', '.join(RUNTIME_GAINS + STRUCTURAL)}"
-            )
         loop = self._loop_for(design)
         nom = design_nominal(design.nominal, loop.plant.nominal_ss(), design.source)
         gains = {k: getattr(design.controller, k) for k in RUNTIME_GAINS}
