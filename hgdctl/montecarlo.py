@@ -714,3 +714,138 @@ def run_montecarlo(args: argparse.Namespace) -> int:
         print(f"  {key:<14} p5 {e['p5']:.4g}  p50 {e['p50']:.4g}  p95 {e['p95']:.4g}  max {e['max']:.4g} {UNITS[key]}")
     print(f"wrote {Path(args.out) / 'runs.csv'}, summary.json, summary.md, histograms.png")
     return 0
+
+
+# -- benchmark ----------------------------------------------------------------------------------------
+def register_bench(bsub: argparse._SubParsersAction) -> None:
+    """Add ``bench montecarlo``."""
+    b = bsub.add_parser(
+        "montecarlo",
+        help="Monte Carlo throughput: local pool vs hand-written C on the same cores, and through Dask",
+        description=bench_montecarlo.__doc__,
+    )
+    b.add_argument("--n", type=int, default=32, help="runs per measurement (default %(default)s)")
+    b.add_argument("--workers", type=int, default=2, help="processes / threads on each side (default %(default)s)")
+    b.add_argument("--horizon", type=float, default=0.2, help="simulated time (s), default %(default)s")
+    b.add_argument("--dt", type=float, default=1e-6, help="RK4 step (s), default %(default)s")
+    b.add_argument("--scheduler", default=None, help="Dask scheduler (default: a LocalCluster of --workers processes)")
+    b.add_argument("--no-dask", action="store_true", help="skip the Dask measurement")
+    b.set_defaults(handler=bench_montecarlo)
+
+
+def bench_montecarlo(args: argparse.Namespace) -> int:
+    """Simulations per second of the paper's QISMC campaign (0.2 s, dt = 1e-6) on W cores, against a
+    hand-written C RK4 loop of the same model on the same cores, and the per-run cost through Dask."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .bench import _DBL, handwritten_library, handwritten_parameters
+    from .reproduce import paper_design
+
+    if args.n <= 0 or args.workers <= 0:
+        raise CampaignError("--n and --workers must be positive integers")
+    design = paper_design("qismc").replace([f"simulation.horizon={args.horizon!r}", f"simulation.dt={args.dt!r}"])
+    data, source, digest = design.to_dict(), design.source, design.digest()
+    _, cl = _loop(data, source, digest)
+    cl.run(warn=False)  # generate + compile, or load from the cache
+    samples = [draw(design, 0, i) for i in range(args.n)]
+    n_steps = round(args.horizon / args.dt)
+    print(
+        f"{design.name}: {args.n} runs of {args.horizon:g} s at dt = {args.dt:g} s ({n_steps} RK4 steps each), "
+        f"{args.workers} workers"
+    )
+
+    # Hand-written C: the same drawn plants, one ctypes call per run (the GIL is released), W threads.
+    hw = handwritten_library()
+    base = handwritten_parameters(cl)
+    friction = float(np.ravel(cl.plant.params.value("friction_scale"))[0])
+
+    def hand(s: Sample) -> None:
+        prm = base.copy()
+        prm[:4] = (s.uncertainty_scale, s.uncertainty_b_scale, friction * s.friction_scale, s.backlash_width)
+        x0 = np.array(s.x0)
+        w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
+        out = np.zeros(7)
+        hw.hw_run(w0.ctypes.data_as(_DBL), prm.ctypes.data_as(_DBL), n_steps, args.dt, out.ctypes.data_as(_DBL))
+
+    hand(samples[0])
+    t = time.perf_counter()
+    with ThreadPoolExecutor(args.workers) as pool:
+        list(pool.map(hand, samples))
+    t_hand = time.perf_counter() - t
+
+    # hgdctl: the campaign's own local backend (draw, run, metrics, SQLite commit per run).
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "local"
+        identity = {"digest": digest, "seed": "0", "n": str(args.n), "design": design.name}
+        db = _open_folder(out, identity, resume=False)
+        t = time.perf_counter()
+        _run_local(design, 0, list(range(args.n)), args.workers, None, db, None)
+        t_ours = time.perf_counter() - t
+        db.close()
+        t = time.perf_counter()
+        export(out, design, 0)
+        t_export = time.perf_counter() - t
+        local_rows = read_runs(out)
+    rate_hand, rate_ours = args.n / t_hand, args.n / t_ours
+    print(f"hand-written C RK4 loop  : {rate_hand:7.2f} simulations/s  ({t_hand:.2f} s; final state only)")
+    print(f"hgdctl montecarlo, local : {rate_ours:7.2f} simulations/s  ({t_ours:.2f} s; logs, metrics, SQLite)")
+    print(f"throughput ratio         : {rate_ours / rate_hand:7.1%}  (target >= 75 %)")
+    print(f"exports (csv, json, md, png) once per campaign: {t_export:.2f} s")
+    if args.no_dask:
+        return 0
+    return _bench_dask(args, design, local_rows, t_ours)
+
+
+def _bench_dask(args: argparse.Namespace, design: Design, local_rows: list[dict], t_local: float) -> int:
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        print("Dask not installed: python -m pip install 'hgdctl[cluster]'")
+        return 0
+    data, source, digest = design.to_dict(), design.source, design.digest()
+    cluster = None
+    if args.scheduler:
+        client = _connect_scheduler(args.scheduler, SCHEDULER_TIMEOUT)
+    else:
+        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0")
+        client = Client(cluster, set_as_default=False)
+    try:
+        nworkers = len(client.scheduler_info()["workers"])
+        client.run(_warm, data, source, digest)  # every worker builds / loads the compiled loop first
+        t = time.perf_counter()
+        client.gather(client.submit(_noop, -1, pure=False))
+        t = time.perf_counter()
+        noop = client.gather([client.submit(_noop, i, pure=False) for i in range(200)])
+        per_task = (time.perf_counter() - t) / len(noop)
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "dask"
+            identity = {"digest": digest, "seed": "0", "n": str(args.n), "design": design.name}
+            db = _open_folder(out, identity, resume=False)
+            t = time.perf_counter()
+            _run_dask(client, design, 0, list(range(args.n)), None, db, None)
+            t_dask = time.perf_counter() - t
+            db.close()
+            same = read_runs(out) == local_rows
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    size = max(1, min(64, args.n // (4 * nworkers)))
+    print(
+        f"Dask ({nworkers} workers, {size} runs per task): {args.n / t_dask:7.2f} simulations/s, "
+        f"{t_dask / args.n * 1e3:.1f} ms per run vs {t_local / args.n * 1e3:.1f} ms local; "
+        f"results identical to local: {same}"
+    )
+    print(
+        f"Dask scheduling overhead : {per_task * 1e3:.2f} ms per task round trip (200 no-op tasks), "
+        f"{per_task / size * 1e3:.2f} ms per run at {size} runs per task"
+    )
+    return 0
+
+
+def _noop(i: int) -> int:
+    return i
+
+
+def _warm(data: dict, source: str, digest: str) -> None:
+    _loop(data, source, digest)
