@@ -360,7 +360,7 @@ def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]
     out.sort(key=lambda c: CONDITION_IDS.index(c.id))
     for c in out:
         if not math.isfinite(c.margin):
-            raise VerifyError(f"condition ({c.id}): non-finite margin {c.margin}; check the design's numbers")
+            raise VerifyError(f"condition ({c.id}): non-finite margin {c.margin}; reduce the region or check the gains")
     return b, out
 
 
@@ -452,13 +452,12 @@ def _gains(design: Design) -> Gains:
 def _validate(design: Design) -> None:
     src, c = design.source, design.controller
     if c.kind != "qismc":
-        applies = {
-            "smc": "Assumptions 1-3 bound the uncertainty of any design, but (31) and (33)-(36) are the QISMC "
-            "law's; SMC needs eta > ||C|| (||Delta f|| + ||Delta g|| |u|) instead",
-            "ismc": "Assumptions 1-3 bound the uncertainty, but (31) and (33)-(36) are the QISMC law's; "
-            "ISMC needs rho above the matched part of the uncertainty instead",
-            "none": "there is no sliding layer to verify",
-        }[c.kind]
+        applies = (
+            "for SMC and ISMC only the uncertainty bounds of Assumptions 1-3 apply; (31) and (33)-(36) belong "
+            "to the QISMC law (32)"
+            if c.kind in ("smc", "ismc")
+            else "there is no sliding layer to verify"
+        )
         raise DesignError(
             src,
             "controller.kind",
@@ -491,6 +490,14 @@ def verify(design: Design) -> VerifyReport:
     """
     t0 = time.perf_counter()
     _validate(design)
+    try:
+        with np.errstate(all="ignore"):
+            return _verify(design, t0)
+    except (OverflowError, ZeroDivisionError) as exc:
+        raise VerifyError(f"{design.source}: verify: a bound is not finite ({exc}); reduce the region") from None
+
+
+def _verify(design: Design, t0: float) -> VerifyReport:
     from .simulate import closed_loop
 
     region = _region(design)
@@ -511,6 +518,10 @@ def verify(design: Design) -> VerifyReport:
     A, g, dA, dg = (np.array(v) for v in lin(zero, 0.0, 0.0, pp))
     K = -np.array(ca.Function("K", [ctrl.x, ctrl.params.sym], [ca.jacobian(ctrl.terms.u0, ctrl.x)])(zero, pc))
     model = Model(A=A, g=g.ravel(), dA=dA, dg=dg.ravel(), K=K.ravel(), xi0=_xi0(plant, region))
+    if not math.isfinite(model.xi0.value):
+        raise VerifyError(
+            f"{design.source}: verify: xi0 is not finite over ||x|| <= {region.radius:g}; reduce the region"
+        )
     bounds, conds = check(model, _gains(design), region.radius)
     for b in asdict(bounds).values():
         if not math.isfinite(b["value"]):
