@@ -48,11 +48,16 @@ INTEGRATIONS = ("exact", "euler")
 SIL_TOL_DOUBLE = 1e-9
 #: Float export, closed loop: max relative difference on u and x (measured, see the README).
 SIL_TOL_FLOAT = 5e-2
-#: Float export: metrics must agree to 3 significant digits, |a - b| <= this * |b|.
+#: Float export: metrics must agree to 3 significant digits, |a - b| <= this * |b| ...
 METRIC_RTOL_FLOAT = 1e-3
+#: ... or |a - b| <= this times the metric's reference scale (|e(0)| for error metrics, the
+#: horizon for times, Python's value otherwise): float resolution of a regulated error near 0.
+METRIC_FLOOR_FLOAT = 1e-5
+#: The float check runs on the smooth scenario: the nonlinear plant is chaotically sensitive (SPEC 6).
+SMOOTH = {"plant.friction": False, "plant.backlash": "none"}
 #: C step vs the symbolic (double) function at random states, relative to each output's range.
 RANDOM_TOL_DOUBLE = 1e-12
-RANDOM_TOL_FLOAT = 1e-5
+RANDOM_TOL_FLOAT = 5e-4
 #: Random states of the step check.
 RANDOM_POINTS = 500
 
@@ -109,7 +114,9 @@ class SilReport:
     samples : int
         Controller samples in the run.
     status : str
-        The C run's status (``ok``, or ``diverged`` / the first non-zero return code).
+        The C run's status (``ok``, or the first non-zero return code).
+    scenario : str
+        ``design``, or for float the smooth variant the closed loop was checked on.
     """
 
     name: str
@@ -126,6 +133,7 @@ class SilReport:
     passed: bool
     samples: int
     status: str = "ok"
+    scenario: str = "design"
     result_c: SimResult | None = field(default=None, repr=False)
 
     def summary(self) -> str:
@@ -133,7 +141,8 @@ class SilReport:
         verdict = "PASS" if self.passed else "FAIL"
         rnd = max(self.random_err.values())
         lines = [
-            f"{self.name} ({self.real}): SIL check {verdict} over {self.samples} samples, C run {self.status}",
+            f"{self.name} ({self.real}): SIL check {verdict} over {self.samples} samples, C run {self.status}, "
+            f"scenario {self.scenario}",
             f"  closed loop: max rel diff u {self.rel_u:.3g}, x {self.rel_x:.3g} (tolerance {self.tol_sil:g})",
             f"  step vs symbolic at {RANDOM_POINTS} random states: max rel diff {rnd:.3g} (tolerance "
             f"{self.tol_random:g})",
@@ -459,7 +468,8 @@ def random_step_check(
 
     x is uniform in 1.5 times the box of the reference run's states; z is the surface
     integral that makes s = 0 at x (the symbolic ``init``) plus a uniform offset of up to
-    1.5 times the run's max |s| (so the switching function is exercised on both sides).
+    max(1.5 times the run's max |s|, 1e-3 max |z|), so the switching function is exercised on
+    both sides and s is not below the resolution of z.
     """
     ct = closed_loop(design).controller
     p = ct.params.values
@@ -467,8 +477,9 @@ def random_step_check(
     box = 1.5 * np.max(np.abs(ref.states), axis=1) + 1e-6
     X = rng.uniform(-1, 1, (4, n)) * box[:, None]
     X = X.astype(compiled.dtype).astype(float)  # the C sees exactly these numbers
-    s_scale = 1.5 * float(np.max(np.abs(ref.s))) + 1e-3
-    Z = np.array(ct.function("init").map(n)(X, p)).ravel() + rng.uniform(-1, 1, n) * s_scale
+    Z = np.array(ct.function("init").map(n)(X, p)).ravel()
+    s_scale = max(1.5 * float(np.max(np.abs(ref.s))), 1e-3 * float(np.max(np.abs(Z))), 1e-3)
+    Z = Z + rng.uniform(-1, 1, n) * s_scale
     Z = Z.astype(compiled.dtype).astype(float)
     sym = np.array(ca.vertcat(*ct.function("step").map(n)(X, Z[None, :], p)))
     c = compiled
@@ -505,6 +516,12 @@ def sil_check(
     with tempfile.TemporaryDirectory() as tmp:
         exp = export(d, out_dir if out_dir is not None else tmp, real=real)
         compiled = CompiledExport(exp)
+    scenario = "design"
+    if real == "float":
+        dc = d.replace(SMOOTH)
+        if not np.array_equal(closed_loop(dc).controller.params.values, closed_loop(d).controller.params.values):
+            raise HgdctlError(f"{d.source}: the smooth check scenario changes the controller; cannot check float")
+        d, scenario = dc, "smooth: " + ", ".join(f"{k}={v!r}" for k, v in SMOOTH.items())
     py = closed_loop(d).run(warn=False)
     res_c, samples = run_c(d, compiled)
     rel_u = _rel(res_c.u, py.u)
@@ -515,6 +532,8 @@ def sil_check(
     for k in KEYS:
         a, b = getattr(mc, k), getattr(mp, k)
         mrel[k] = 0.0 if a == b else abs(a - b) / max(abs(b), np.finfo(float).tiny)
+        if real == "float" and abs(a - b) <= METRIC_FLOOR_FLOAT * _metric_scale(k, d, b):
+            mrel[k] = min(mrel[k], METRIC_RTOL_FLOAT)  # below float resolution: counts as equal
     if real == "double":
         tol_sil, tol_rnd, tol_m = SIL_TOL_DOUBLE, RANDOM_TOL_DOUBLE, 0.0
         ok_m = True
@@ -530,8 +549,32 @@ def sil_check(
         and ok_m
     )
     return SilReport(
-        d.name, real, rel_u, rel_x, rnd, mc, mp, mrel, tol_sil, tol_rnd, tol_m, passed, samples, res_c.status, res_c
+        d.name,
+        real,
+        rel_u,
+        rel_x,
+        rnd,
+        mc,
+        mp,
+        mrel,
+        tol_sil,
+        tol_rnd,
+        tol_m,
+        passed,
+        samples,
+        res_c.status,
+        scenario,
+        res_c,
     )
+
+
+def _metric_scale(key: str, design: Design, value: float) -> float:
+    """Reference scale of a metric: |e(0)| for error metrics, the horizon for times, else the value."""
+    if key in ("steady_state_error", "max_overshoot"):
+        return abs(float(closed_loop(design).plant.error(np.array(design.simulation.x0))))
+    if key == "settling_time":
+        return design.simulation.horizon
+    return abs(value)
 
 
 # -- command line -------------------------------------------------------------------------

@@ -1,0 +1,202 @@
+"""C export of the controller step: files, hash, strict build, closed-loop equivalence, robustness."""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hgdctl import codegen
+from hgdctl.cli import main
+from hgdctl.design import from_dict, load_design
+from hgdctl.errors import HgdctlError
+from hgdctl.simulate import closed_loop
+
+DESIGNS = Path(__file__).resolve().parents[1] / "designs"
+ALL = ("paper-qismc", "paper-ismc", "paper-smc", "lqr-qismc", "place-qismc")
+TS = 1e-5
+#: Shorter horizon for the per-design checks (the full 0.2 s run is exercised once below).
+SHORT = ["simulation.horizon=0.05"]
+#: The hand-written C QISMC and the generated step sum in different orders.
+HAND_VS_GENERATED_RTOL = 1e-9
+#: Euler update of z computed by the C step vs z + Ts * zdot of the symbolic derivative.
+EULER_RTOL = 1e-12
+
+
+def _design(name: str, extra: list[str] | None = None):
+    return load_design(DESIGNS / f"{name}.toml", [f"simulation.ts={TS}", *SHORT, *(extra or [])])
+
+
+def test_export_files_hash_and_json(tmp_path: Path) -> None:
+    d = _design("paper-qismc")
+    res = codegen.export(d, tmp_path / "out")
+    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert names == ["paper_qismc.c", "paper_qismc.h", "paper_qismc.json", "paper_qismc_main.c"]
+    rec = json.loads(res.files["json"].read_text())
+    body = {k: v for k, v in rec.items() if k != "hash"}
+    independent = hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    assert rec["hash"] == independent == res.hash
+    assert from_dict(rec["design"]).digest() == rec["design_sha256"] == d.digest()  # the JSON rebuilds the design
+    for key in ("header", "source"):
+        head = "".join(res.files[key].read_text().splitlines(keepends=True)[:3])
+        assert f"sha256 {res.hash}" in head
+    header = res.files["header"].read_text()
+    assert "typedef double paper_qismc_real;" in header
+    assert "casadi" not in header.lower().replace("with casadi", "")  # no CasADi types in the API
+    for sig in (
+        "int paper_qismc_init(paper_qismc_state* st, const paper_qismc_real x0[4]);",
+        "int paper_qismc_step(paper_qismc_state* st, const paper_qismc_real x[4], paper_qismc_real* u);",
+    ):
+        assert sig in header
+
+
+def test_generated_c_uses_tanh_never_exponentials(tmp_path: Path) -> None:
+    res = codegen.export(_design("paper-qismc"), tmp_path)
+    src = res.files["source"].read_text()
+    assert re.search(r"\btanh\(", src)
+    assert not re.search(r"\bexpf?\(", src)
+
+
+def test_no_writable_globals_and_prefixed_symbols(tmp_path: Path) -> None:
+    nm = shutil.which("nm")
+    if nm is None:
+        pytest.skip("nm (binutils) not installed")
+    res = codegen.export(_design("paper-ismc"), tmp_path)
+    obj = tmp_path / "x.o"
+    cc = codegen.compiler()
+    subprocess.run([cc, *codegen.STRICT_FLAGS, "-c", str(res.files["source"]), "-o", str(obj)], check=True)
+    rows = [ln.split() for ln in subprocess.run([nm, str(obj)], capture_output=True, text=True).stdout.splitlines()]
+    writable = [r for r in rows if len(r) == 3 and r[1] in "bBdDgGsS"]
+    assert writable == []
+    exported = [r[2] for r in rows if len(r) == 3 and r[1] == "T"]
+    assert exported and all(s.startswith("paper_ismc_") for s in exported)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_sil_double_matches_simulation(name: str) -> None:
+    rep = codegen.sil_check(_design(name))
+    assert rep.passed, rep.summary()
+    assert rep.rel_u <= codegen.SIL_TOL_DOUBLE and rep.rel_x <= codegen.SIL_TOL_DOUBLE
+    assert max(rep.random_err.values()) <= codegen.RANDOM_TOL_DOUBLE
+    assert rep.samples == round(0.05 / TS) + 1
+
+
+def test_sil_double_full_horizon_paper_qismc() -> None:
+    d = load_design(DESIGNS / "paper-qismc.toml", [f"simulation.ts={TS}"])
+    rep = codegen.sil_check(d)
+    assert rep.passed and rep.samples == 20001, rep.summary()
+    for key in codegen.KEYS:  # metrics of the C loop equal the simulation's
+        assert rep.metric_rel[key] <= codegen.SIL_TOL_DOUBLE
+
+
+@pytest.mark.parametrize("name", ["paper-qismc", "paper-smc"])
+def test_sil_float(name: str) -> None:
+    rep = codegen.sil_check(_design(name), real="float")
+    assert rep.passed, rep.summary()
+    assert rep.scenario.startswith("smooth")
+    assert rep.rel_u <= codegen.SIL_TOL_FLOAT and rep.rel_x <= codegen.SIL_TOL_FLOAT
+    assert all(v <= codegen.METRIC_RTOL_FLOAT for v in rep.metric_rel.values())
+
+
+def test_euler_step_is_forward_euler_of_the_derivative(tmp_path: Path) -> None:
+    d = _design("paper-qismc", ["controller.integration='euler'"])
+    res = codegen.export(d, tmp_path)
+    assert res.integration == "euler"
+    c = codegen.CompiledExport(res)
+    ct = closed_loop(d).controller
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        x = rng.uniform(-1, 1, 4) * np.array([5.0, 1e3, 0.05, 10.0])
+        z = ct.init(x) + rng.uniform(-1, 1)
+        st, u = c.State(z=z, ready=1), ctypes.c_double()
+        assert c.step_fn(ctypes.byref(st), (ctypes.c_double * 4)(*x), ctypes.byref(u)) == 0
+        zdot = float(ct.function("derivative")(x, z, ct.params.values))
+        assert st.z == pytest.approx(z + TS * zdot, rel=EULER_RTOL)
+
+
+def _sanitizer_flags(tmp: Path) -> list[str]:
+    flags = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g"]
+    probe = tmp / "probe.c"
+    probe.write_text("int main(void) { return 0; }\n")
+    proc = subprocess.run([codegen.compiler(), *flags, str(probe), "-o", str(tmp / "probe")], capture_output=True)
+    if proc.returncode != 0 or subprocess.run([str(tmp / "probe")], capture_output=True).returncode != 0:
+        pytest.skip("the C compiler cannot build or run -fsanitize=address,undefined programs here")
+    return flags
+
+
+@pytest.mark.parametrize(("name", "real"), [("paper-qismc", "double"), ("paper-smc", "float")])
+def test_harness_under_sanitizers(tmp_path: Path, name: str, real: str) -> None:
+    flags = _sanitizer_flags(tmp_path)
+    res = codegen.export(_design(name), tmp_path / "out", real=real)
+    exe = tmp_path / "harness"
+    src = [str(res.files["main"]), str(res.files["source"])]
+    subprocess.run([codegen.compiler(), *codegen.STRICT_FLAGS, *flags, *src, "-lm", "-o", str(exe)], check=True)
+    proc = subprocess.run([str(exe)], capture_output=True, text=True, env={"ASAN_OPTIONS": "detect_leaks=1"})
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stderr == ""
+    out = proc.stdout
+    assert "failures=0" in out
+    assert len(re.findall(r"=(nan|\+inf|-inf) rc=1 u=0\b", out)) == 12
+    assert len(re.findall(r"huge rc=(0|2) u=", out)) == 8
+
+
+def test_missing_compiler_is_a_clear_error(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    out = tmp_path / "out"
+    rc = main(["export", str(DESIGNS / "paper-qismc.toml"), "-o", str(out), "--ts", "1e-5"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("hgdctl: error: no C compiler found: install one") and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_continuous_design_needs_ts(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    rc = main(["export", str(DESIGNS / "paper-smc.toml"), "-o", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "simulation.ts" in err and "--ts SECONDS" in err
+    assert not out.exists()
+
+
+def test_bad_real_type(tmp_path: Path) -> None:
+    with pytest.raises(HgdctlError, match="--real 'half': use double or float"):
+        codegen.export(_design("paper-qismc"), tmp_path, real="half")
+
+
+def test_cli_export_check(tmp_path: Path, capsys) -> None:
+    rc = main(
+        [
+            "export",
+            str(DESIGNS / "paper-ismc.toml"),
+            "-o",
+            str(tmp_path),
+            "--ts",
+            "1e-5",
+            "--check",
+            "--set",
+            "simulation.horizon=0.02",
+        ]
+    )
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "SIL check PASS" in out and (tmp_path / "paper_ismc.h").exists()
+
+
+def test_bench_hand_written_agrees(capsys) -> None:
+    import argparse
+
+    top = argparse.ArgumentParser()
+    codegen.register_bench(top.add_subparsers())
+    args = top.parse_args(["export", str(DESIGNS / "paper-qismc.toml"), "--calls", "20000"])
+    assert args.handler(args) == 0
+    out = capsys.readouterr().out
+    figures = dict(re.findall(r"^(.+?)\s{2,}(\S+)$", out, flags=re.M))
+    assert float(figures["hand vs generated rel diff"]) <= HAND_VS_GENERATED_RTOL
+    assert float(figures["generated C step (ns)"]) > 0 and float(figures["C step via ctypes (ns)"]) > 0
