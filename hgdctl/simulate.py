@@ -39,6 +39,8 @@ from .plant import Plant
 RK4_REAL_LIMIT = 2.785
 #: Automatic step: |lambda_max| h at x0 is kept at or below this (accuracy, not stability).
 AUTO_STEP_RATIO = 0.5
+#: A run whose |state| exceeds this is reported as diverged (rad, rad/s).
+DIVERGENCE_BOUND = 1e9
 #: The automatic step never exceeds this (s).
 MAX_AUTO_STEP = 1e-5
 
@@ -78,7 +80,8 @@ class SimResult:
     log_period : float
         Logging period (s).
     status : str
-        ``ok`` or ``diverged`` (a non-finite state; the logs stop there).
+        ``ok``, or ``diverged``: a non-finite state (the logs stop there) or
+        |state| > `DIVERGENCE_BOUND`.
     rho_h : float
         Largest |lambda| dt of the closed-loop Jacobian at x0 (RK4 is stable below 2.785).
     """
@@ -373,6 +376,7 @@ class ClosedLoop:
             code = lib.hgd_run_cont(_ptr(w0), _ptr(p), _ptr(dphi), n_log, n_sub, h, _ptr(W))
         n = n_log + 1 if code == 0 else code
         W = W[:n].T
+        status = "ok" if code == 0 and np.max(np.abs(W[:4])) <= DIVERGENCE_BOUND else "diverged"
         if sim.ts > 0:
             u, s, u0, u1 = L[:n].T
         else:
@@ -392,7 +396,7 @@ class ClosedLoop:
             dt=h,
             ts=sim.ts,
             log_period=sim.log_period,
-            status="ok" if code == 0 else "diverged",
+            status=status,
             rho_h=rho_h,
             name=self.design.name,
         )

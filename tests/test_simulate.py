@@ -133,3 +133,12 @@ def test_compiled_library_is_reused() -> None:
     d1 = Design().replace(["simulation.horizon=0.001"])
     d2 = d1.replace(["controller.lambda0=30.0"])  # values only: same structure, same library
     assert closed_loop(d1).library() is closed_loop(d2).library()
+
+
+def test_unstable_loop_is_reported_diverged() -> None:
+    # K = 0 leaves the open loop, whose real eigenvalue +34.5 1/s grows e by exp(34.5 * 0.8) ~ 1e12.
+    d = Design().replace([*LINEAR, 'controller.kind="none"', "simulation.horizon=0.8", "simulation.log_period=1e-3"])
+    cl = closed_loop(d)
+    r = cl.run(p=cl.parameters_with(controller={"K": np.zeros(4)}))
+    assert r.status == "diverged"
+    assert closed_loop(Design().replace([*LINEAR, "simulation.horizon=0.01"])).run().status == "ok"
