@@ -426,7 +426,8 @@ def summarize(obj: Any) -> dict[str, Any]:
     return out
 
 
-def _kv_html(items: Mapping[str, Any]) -> str:
+def kv_html(items: Mapping[str, Any]) -> str:
+    """Return a two-column HTML table of names and values."""
     rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{_num(v)}</td></tr>" for k, v in items.items())
     return f"<table>{rows}</table>"
 
@@ -468,9 +469,9 @@ def export_html(design: Design, ts: float = DEFAULT_EXPORT_TS) -> str:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             res = codegen.export(sampled, tmp, real="double")
-            parts.append("<h3>exported files</h3>" + _kv_html(summarize(res)))
+            parts.append("<h3>exported files</h3>" + kv_html(summarize(res)))
             sil = codegen.sil_check(sampled)
-            parts.append("<h3>closed-loop C check</h3>" + _kv_html(summarize(sil)))
+            parts.append("<h3>closed-loop C check</h3>" + kv_html(summarize(sil)))
     except HgdctlError as exc:
         parts.append(f'<p class="note">Not exported: {html.escape(str(exc))}</p>')
     return "".join(parts)

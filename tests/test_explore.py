@@ -179,7 +179,7 @@ def test_bad_variants_name_the_key() -> None:
 
 # -- widget callbacks ------------------------------------------------------------------
 def test_u0_panel_sliders_move_the_eigenvalues_and_the_settling_time() -> None:
-    panel = U0Panel(Explorer(_linear()))
+    panel = U0Panel(Explorer(_linear(horizon=0.05)))
     assert panel.last is not None
     panel.method.value = "place"  # the initial sliders are the base's poles
     s = panel.sliders

@@ -1,0 +1,45 @@
+# %% [markdown]
+# # 3. The sliding layer: SMC, ISMC and QISMC on the same u0
+#
+# **What this notebook teaches:** what the sliding-mode layer adds on top of one nominal
+# law, and how the three surfaces differ: the linear surface s = C x (SMC), the integral
+# surface of Utkin and Shi (ISMC, s(0) = 0) and the paper's quadratic integral surface
+# (QISMC, (18)-(19), (32)). The boundary-layer width epsilon and the gains are on sliders;
+# the QISMC gain conditions (33)-(36) and Assumptions 1-3 are shown live when the
+# verification stage (`hgdctl.verify`) is installed.
+
+# %%
+from pathlib import Path
+
+from IPython.display import HTML, Image, Markdown, display
+
+from hgdctl import plotting
+from hgdctl.explore import Explorer, LayerPanel, available, notebook_design
+
+ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
+design = notebook_design(ROOT / "designs" / "paper-qismc.toml")
+explorer = Explorer(design)
+if not available("hgdctl.verify"):
+    display(
+        Markdown(
+            "_Note: gain verification (`hgdctl.verify`) is not installed in this build; "
+            "the verdicts below are left out._"
+        )
+    )
+
+# %%
+panel = LayerPanel(explorer)
+display(panel.widget)
+
+# %% [markdown]
+# ## A narrower boundary layer, from code
+# A smaller epsilon makes tanh(s/epsilon) closer to sign(s): s is held nearer to 0, at the
+# price of a faster-switching u.
+
+# %%
+for eps in (1.0, 0.1):
+    panel.sliders["epsilon"].value = eps
+    display(Markdown(f"### epsilon = {eps:g}"))
+    display(HTML(panel.table.value))
+display(Image(plotting.png_bytes(panel.comparison.figure(("s", "u")))))
+display(HTML(panel.verdicts.value))

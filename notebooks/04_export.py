@@ -1,0 +1,51 @@
+# %% [markdown]
+# # 4. Exporting the controller as C
+#
+# **What this notebook teaches:** how the chosen design becomes firmware: the controller
+# step is generated as C from the same CasADi expression the simulator uses, compiled,
+# and run in closed loop with the nonlinear plant at the controller period Ts, against the
+# Python sampled-data simulation (the software-in-the-loop check), with its step time.
+# This needs the export stage (`hgdctl.codegen`); without it, the notebook says so and
+# shows the sampled-data simulation that the C code would have to match.
+
+# %%
+import tempfile
+from pathlib import Path
+
+from IPython.display import HTML, Image, Markdown, display
+
+from hgdctl import plotting
+from hgdctl.explore import available, explore, kv_html, metrics_html, notebook_design, summarize
+
+ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
+design = notebook_design(ROOT / "designs" / "paper-qismc.toml", ["simulation.ts=1e-5"])
+
+# %% [markdown]
+# ## The sampled-data loop the C code runs (Ts = 10 us, zero-order hold)
+
+# %%
+run = explore(design, label="sampled, Ts = 1e-5 s")
+display(HTML(metrics_html({run.label: run.metrics})))
+display(Image(plotting.png_bytes(plotting.overlay_figure({run.label: run.result}, ("e", "u")))))
+
+# %% [markdown]
+# ## Export and closed-loop C check
+
+# %%
+if available("hgdctl.codegen"):
+    from hgdctl import codegen
+
+    out = Path(tempfile.mkdtemp(prefix="hgdctl-export-"))
+    exported = codegen.export(design, out, real="double")
+    display(Markdown(f"exported to `{out}`: " + ", ".join(sorted(p.name for p in out.iterdir()))))
+    display(HTML(kv_html(summarize(exported))))
+    sil = codegen.sil_check(design)
+    display(Markdown("### software-in-the-loop check"))
+    display(HTML(kv_html(summarize(sil))))
+else:
+    display(
+        Markdown(
+            "_Note: the C export stage (`hgdctl.codegen`) is not installed in this build; "
+            "`hgdctl export` and its closed-loop check are not available yet._"
+        )
+    )
