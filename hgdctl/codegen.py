@@ -50,8 +50,8 @@ SIL_TOL_DOUBLE = 1e-9
 SIL_TOL_FLOAT = 5e-2
 #: Float export: metrics must agree to 3 significant digits, |a - b| <= this * |b| ...
 METRIC_RTOL_FLOAT = 1e-3
-#: ... or |a - b| <= this times the metric's reference scale (|e(0)| for error metrics, the
-#: horizon for times, Python's value otherwise): float resolution of a regulated error near 0.
+#: ... or, for the error and time metrics, |a - b| <= this times |e(0)| (error metrics) or the
+#: horizon (settling time): the float resolution of a regulated error near 0.
 METRIC_FLOOR_FLOAT = 1e-5
 #: The float check runs on the smooth scenario: the nonlinear plant is chaotically sensitive (SPEC 6).
 SMOOTH = {"plant.friction": False, "plant.backlash": "none"}
@@ -117,6 +117,8 @@ class SilReport:
         The C run's status (``ok``, or the first non-zero return code).
     scenario : str
         ``design``, or for float the smooth variant the closed loop was checked on.
+    floor : tuple of str
+        Float: metrics whose difference is below `METRIC_FLOOR_FLOAT` times their scale (counted equal).
     """
 
     name: str
@@ -134,6 +136,7 @@ class SilReport:
     samples: int
     status: str = "ok"
     scenario: str = "design"
+    floor: tuple[str, ...] = ()
     result_c: SimResult | None = field(default=None, repr=False)
 
     def summary(self) -> str:
@@ -155,6 +158,11 @@ class SilReport:
             )
         if self.tol_metrics:
             lines.append(f"  metrics tolerance (3 significant digits): {self.tol_metrics:g}")
+        if self.floor:
+            lines.append(
+                f"  below float resolution ({METRIC_FLOOR_FLOAT:g} x |e(0)| or horizon), counted equal: "
+                + ", ".join(self.floor)
+            )
         return "\n".join(lines)
 
 
@@ -528,18 +536,18 @@ def sil_check(
     rel_x = _rel(res_c.states, py.states)
     rnd = random_step_check(d, compiled, py)
     mc, mp = metrics(res_c), metrics(py)
-    mrel = {}
+    mrel, floor = {}, []
     for k in KEYS:
         a, b = getattr(mc, k), getattr(mp, k)
         mrel[k] = 0.0 if a == b else abs(a - b) / max(abs(b), np.finfo(float).tiny)
-        if real == "float" and abs(a - b) <= METRIC_FLOOR_FLOAT * _metric_scale(k, d, b):
-            mrel[k] = min(mrel[k], METRIC_RTOL_FLOAT)  # below float resolution: counts as equal
+        if abs(a - b) <= METRIC_FLOOR_FLOAT * _metric_scale(k, d, b):
+            floor.append(k)  # below float resolution of the metric: counts as equal
     if real == "double":
         tol_sil, tol_rnd, tol_m = SIL_TOL_DOUBLE, RANDOM_TOL_DOUBLE, 0.0
         ok_m = True
     else:
         tol_sil, tol_rnd, tol_m = SIL_TOL_FLOAT, RANDOM_TOL_FLOAT, METRIC_RTOL_FLOAT
-        ok_m = all(v <= tol_m for v in mrel.values())
+        ok_m = all(v <= tol_m or k in floor for k, v in mrel.items())
     passed = (
         res_c.status == "ok"
         and py.status == "ok"
@@ -564,17 +572,18 @@ def sil_check(
         samples,
         res_c.status,
         scenario,
+        tuple(floor),
         res_c,
     )
 
 
 def _metric_scale(key: str, design: Design, value: float) -> float:
-    """Reference scale of a metric: |e(0)| for error metrics, the horizon for times, else the value."""
+    """Resolution scale of a metric: |e(0)| for error metrics, the horizon for times, 0 otherwise."""
     if key in ("steady_state_error", "max_overshoot"):
         return abs(float(closed_loop(design).plant.error(np.array(design.simulation.x0))))
     if key == "settling_time":
         return design.simulation.horizon
-    return abs(value)
+    return 0.0  # sums and peaks: no floor, 3 significant digits required
 
 
 # -- command line -------------------------------------------------------------------------

@@ -102,7 +102,8 @@ def test_sil_float(name: str) -> None:
     assert rep.passed, rep.summary()
     assert rep.scenario.startswith("smooth")
     assert rep.rel_u <= codegen.SIL_TOL_FLOAT and rep.rel_x <= codegen.SIL_TOL_FLOAT
-    assert all(v <= codegen.METRIC_RTOL_FLOAT for v in rep.metric_rel.values())
+    assert all(v <= codegen.METRIC_RTOL_FLOAT or k in rep.floor for k, v in rep.metric_rel.items())
+    assert set(rep.floor) <= {"steady_state_error", "max_overshoot", "settling_time"}
 
 
 def test_euler_step_is_forward_euler_of_the_derivative(tmp_path: Path) -> None:
