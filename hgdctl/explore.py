@@ -469,7 +469,10 @@ def export_html(design: Design, ts: float = DEFAULT_EXPORT_TS) -> str:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             res = codegen.export(sampled, tmp, real="double")
-            parts.append("<h3>exported files</h3>" + kv_html(summarize(res)))
+            # The files live in a temporary folder: show their names, not the vanished paths.
+            files = {k: Path(v).name if str(v).startswith(tmp) else v for k, v in summarize(res).items()}
+            files.pop("out_dir", None)
+            parts.append("<h3>exported files</h3>" + kv_html(files))
             sil = codegen.sil_check(sampled)
             parts.append("<h3>closed-loop C check</h3>" + kv_html(summarize(sil)))
     except HgdctlError as exc:
