@@ -229,6 +229,10 @@ class ClosedLoop:
         u, *_ = law(x, z, pc)
         e = pl.error(x)
         wdot = ca.vertcat(fplant(x, u, dphi, pp), der(x, z, pc), u**2, e**2)
+        # In the loop the controller's model is the plant's nominal (A, B): share the symbols so
+        # that A x is computed once per stage (the controller's own A, B entries are unused here).
+        same = [(ct.params.symbol(k), pl.params.symbol(k)) for k in ("A", "B")]
+        wdot = ca.substitute(wdot, ca.vertcat(*[a for a, _ in same]), ca.vertcat(*[b for _, b in same]))
         pe = ca.vertcat(pp, pc, dphi)
         self.rhs = ca.Function("cl_rhs", [w, pe], [wdot], ["w", "p"], ["wdot"])
         self.cl_step = ca.simpleRK(self.rhs, 1, 4).expand()
@@ -267,6 +271,13 @@ class ClosedLoop:
         rho = self.spectral_radius(x0, self.controller.init(x0))
         h = min(MAX_AUTO_STEP, AUTO_STEP_RATIO / rho)
         return _nice_floor(h)
+
+    def _mapped_law(self, n: int) -> ca.Function:
+        # Building a mapped Function costs ~15 ms: keep one per log length.
+        cache = self.__dict__.setdefault("_law_maps", {})
+        if n not in cache:
+            cache[n] = self.controller.function("law").map(n)
+        return cache[n]
 
     # -- compiled run ----------------------------------------------------------------
     def library(self) -> ctypes.CDLL:
@@ -380,7 +391,7 @@ class ClosedLoop:
         if sim.ts > 0:
             u, s, u0, u1 = L[:n].T
         else:
-            law = ct.function("law").map(n)
+            law = self._mapped_law(n)
             u, u0, u1, s = (np.array(v).ravel() for v in law(W[:4], W[4:5], p[self.n_plant :]))
         return SimResult(
             time=np.arange(n) * sim.log_period,

@@ -61,6 +61,10 @@ class ParamSet:
             return np.zeros(0)
         return np.concatenate([v.reshape(-1, order="F") for v in self._values])
 
+    def symbol(self, name: str) -> ca.SX:
+        """Return the column of symbols that carries one parameter's (nonzero) values."""
+        return self._syms[self.names.index(name)]
+
     def value(self, name: str) -> np.ndarray:
         """Return one parameter's numeric value."""
         return self._values[self.names.index(name)]
