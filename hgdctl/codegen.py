@@ -540,7 +540,7 @@ def sil_check(
     for k in KEYS:
         a, b = getattr(mc, k), getattr(mp, k)
         mrel[k] = 0.0 if a == b else abs(a - b) / max(abs(b), np.finfo(float).tiny)
-        if abs(a - b) <= METRIC_FLOOR_FLOAT * _metric_scale(k, d, b):
+        if mrel[k] > METRIC_RTOL_FLOAT and abs(a - b) <= METRIC_FLOOR_FLOAT * _metric_scale(k, d, b):
             floor.append(k)  # below float resolution of the metric: counts as equal
     if real == "double":
         tol_sil, tol_rnd, tol_m = SIL_TOL_DOUBLE, RANDOM_TOL_DOUBLE, 0.0
