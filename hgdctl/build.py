@@ -19,7 +19,7 @@ import casadi as ca
 from .errors import HgdctlError
 
 #: Flags of the simulation libraries.
-CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99")
+CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-semantic-interposition")
 
 
 class CompilerError(HgdctlError):

@@ -125,13 +125,21 @@ static int hgd_finite(const double* v, int n) {
 }
 
 /* Continuous controller: NSUB RK4 steps of the closed loop per log interval. */
+static void hgd_log_law(const double* w, const double* pc, double* out,
+                        const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* work) {
+  arg[0] = w; arg[1] = w + 4; arg[2] = pc;
+  res[0] = out; res[1] = out + 2; res[2] = out + 3; res[3] = out + 1;  /* u, s, u0, u1 */
+  ctrl_law(arg, res, iw, work, 0);
+}
+
 int hgd_run_cont(const double* w0, const double* p, const double* dphi, long n_log, long n_sub,
-                 double h, double* W) {
+                 double h, double* W, double* L) {
   double w[NW], wn[NW], pe[NPC + 1];
   const casadi_real* arg[SZ_ARG]; casadi_real* res[SZ_RES];
   casadi_int iw[SZ_IW + 1]; casadi_real work[SZ_W + 1];
   memcpy(pe, p, sizeof(double) * NPC);
   memcpy(w, w0, sizeof(w)); memcpy(W, w0, sizeof(w));
+  hgd_log_law(w, p + NPP, L, arg, res, iw, work);
   for (long k = 0; k < n_log; ++k) {
     pe[NPC] = dphi[k];
     for (long i = 0; i < n_sub; ++i) {
@@ -141,6 +149,7 @@ int hgd_run_cont(const double* w0, const double* p, const double* dphi, long n_l
     }
     memcpy(W + (k + 1) * NW, w, sizeof(w));
     if (!hgd_finite(w, NW)) return (int)(k + 1);
+    hgd_log_law(w, p + NPP, L + 4 * (k + 1), arg, res, iw, work);
   }
   return 0;
 }
@@ -272,13 +281,6 @@ class ClosedLoop:
         h = min(MAX_AUTO_STEP, AUTO_STEP_RATIO / rho)
         return _nice_floor(h)
 
-    def _mapped_law(self, n: int) -> ca.Function:
-        # Building a mapped Function costs ~15 ms: keep one per log length.
-        cache = self.__dict__.setdefault("_law_maps", {})
-        if n not in cache:
-            cache[n] = self.controller.function("law").map(n)
-        return cache[n]
-
     # -- compiled run ----------------------------------------------------------------
     def library(self) -> ctypes.CDLL:
         """Return the compiled library of this closed loop (built once, cached on disk)."""
@@ -287,6 +289,7 @@ class ClosedLoop:
                 _flatten("cl_step", self.cl_step),
                 _flatten("ctrl_step", self.controller.function("step")),
                 _flatten("plant_step", self.plant_step),
+                _flatten("ctrl_law", self.controller.function("law")),
             ]
             sizes = {
                 "SZ_ARG": max(f.sz_arg() for f in fns),
@@ -302,7 +305,7 @@ class ClosedLoop:
             source = generate(fns, "hgdsim") + defines + _DRIVER
             lib = build_library(source, "hgdsim")
             lib.hgd_run_cont.restype = ctypes.c_int
-            lib.hgd_run_cont.argtypes = [_DBL, _DBL, _DBL, ctypes.c_long, ctypes.c_long, ctypes.c_double, _DBL]
+            lib.hgd_run_cont.argtypes = [_DBL, _DBL, _DBL, ctypes.c_long, ctypes.c_long, ctypes.c_double, _DBL, _DBL]
             lib.hgd_run_sampled.restype = ctypes.c_int
             lib.hgd_run_sampled.argtypes = [
                 _DBL,
@@ -379,20 +382,16 @@ class ClosedLoop:
         dphi = np.ascontiguousarray(dphi, dtype=float)
         w0 = np.ascontiguousarray(np.r_[x0, z0, 0.0, 0.0])
         W = np.zeros((n_log + 1, 7))
+        L = np.zeros((n_log + 1, 4))  # u, s, u0, u1 at the log instants
         lib = self.library()
         if sim.ts > 0:
-            L = np.zeros((n_log + 1, 4))
             code = lib.hgd_run_sampled(_ptr(w0), _ptr(p), _ptr(dphi), n_log, m, n_sub, h, _ptr(W), _ptr(L))
         else:
-            code = lib.hgd_run_cont(_ptr(w0), _ptr(p), _ptr(dphi), n_log, n_sub, h, _ptr(W))
+            code = lib.hgd_run_cont(_ptr(w0), _ptr(p), _ptr(dphi), n_log, n_sub, h, _ptr(W), _ptr(L))
         n = n_log + 1 if code == 0 else code
         W = W[:n].T
         status = "ok" if code == 0 and np.max(np.abs(W[:4])) <= DIVERGENCE_BOUND else "diverged"
-        if sim.ts > 0:
-            u, s, u0, u1 = L[:n].T
-        else:
-            law = self._mapped_law(n)
-            u, u0, u1, s = (np.array(v).ravel() for v in law(W[:4], W[4:5], p[self.n_plant :]))
+        u, s, u0, u1 = L[:n].T
         return SimResult(
             time=np.arange(n) * sim.log_period,
             states=W[:4],
