@@ -73,6 +73,8 @@ class PlantSpec:
     """Delta A = uncertainty_scale * A."""
     uncertainty_b_scale: float = 0.05
     """Delta B = uncertainty_b_scale * B (0.05 * 148.188 = 7.4094, as printed in (51))."""
+    uncertainty_rows: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    """Per-row multipliers r_i of Delta A: row i of Delta A is uncertainty_scale * r_i * A_i."""
     u_max: float = 0.0
     """Voltage limit |u| <= u_max (V); 0 means no limit (the paper)."""
 
@@ -178,6 +180,9 @@ class MonteCarloSpec:
     """Range [min, max] of j (rad)."""
     dphi_amplitude: tuple[float, ...] = (0.0, 0.0)
     """Range [min, max] of the Delta phi amplitude (rad)."""
+    row_scale: tuple[float, ...] = ()
+    """Per-row ranges of the Delta A multipliers r_i, [min1, max1, ..., min4, max4]; empty:
+    every row takes the same drawn ``uncertainty_scale`` (r_i = 1)."""
     x0_spread: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
     """Half-width of a uniform spread around x0, per state."""
     max_abs_u: float = 1e6
@@ -363,6 +368,7 @@ def validate(d: Design) -> None:
     _need(p.backlash_width >= 0, src, "plant.backlash_width", "must be >= 0 (rad)")
     _need(p.dphi_amplitude >= 0, src, "plant.dphi_amplitude", "must be >= 0 (rad)")
     _need(p.dphi_hold > 0, src, "plant.dphi_hold", "must be > 0 (s)")
+    _need(len(p.uncertainty_rows) == 4, src, "plant.uncertainty_rows", "expected 4 row multipliers")
     for key in ("motor_friction", "load_friction"):
         _need(len(getattr(p, key)) == 3, src, f"plant.{key}", "expected [s1, s2, s3]")
     _need(p.static_ratio >= 1, src, "plant.static_ratio", "must be >= 1 (f_s >= f_c)")
@@ -403,6 +409,10 @@ def validate(d: Design) -> None:
         _need(len(rng) == 2, src, f"montecarlo.{key}", "expected [min, max]")
         _need(rng[0] <= rng[1], src, f"montecarlo.{key}", f"min {rng[0]:g} > max {rng[1]:g}; swap them")
     _need(len(m.x0_spread) == 4, src, "montecarlo.x0_spread", "expected 4 half-widths")
+    _need(len(m.row_scale) in (0, 8), src, "montecarlo.row_scale", "expected [min1, max1, ..., min4, max4] or []")
+    for i in range(0, len(m.row_scale), 2):
+        lo, hi = m.row_scale[i], m.row_scale[i + 1]
+        _need(lo <= hi, src, "montecarlo.row_scale", f"row {i // 2 + 1}: min {lo:g} > max {hi:g}; swap them")
 
 
 def _is_multiple(a: float, b: float) -> bool:

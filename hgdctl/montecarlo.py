@@ -51,8 +51,10 @@ DATABASE = "campaign.sqlite"
 DRAWN = ("uncertainty_scale", "uncertainty_b_scale", "friction_scale", "backlash_width", "dphi_amplitude")
 #: Initial-state columns.
 X0_COLUMNS = ("x0_q_m", "x0_dq_m", "x0_q_l", "x0_dq_l")
+#: Per-row Delta A multipliers (1 unless ``montecarlo.row_scale`` is given).
+ROW_COLUMNS = ("row_scale_1", "row_scale_2", "row_scale_3", "row_scale_4")
 #: Every column of a run, in the order of ``runs.csv``.
-COLUMNS = ("index", *DRAWN, *X0_COLUMNS, "status", "rho_h", *KEYS)
+COLUMNS = ("index", *DRAWN, *X0_COLUMNS, *ROW_COLUMNS, "status", "rho_h", *KEYS)
 #: Quantiles reported in the summary (percent).
 QUANTILES = (5, 50, 95)
 #: Number of worst runs listed in the summary.
@@ -80,6 +82,7 @@ class Sample:
     dphi_amplitude: float
     x0: tuple[float, ...]
     dphi: np.ndarray
+    row_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
 
 
 def n_log(design: Design) -> int:
@@ -103,7 +106,10 @@ def draw(design: Design, seed: int, index: int) -> Sample:
     n = n_log(design)
     hold = max(1, round(design.plant.dphi_hold / sim.log_period))
     dphi = np.repeat(rng.uniform(-amp, amp, size=n // hold + 1), hold)[:n]
-    return Sample(index, *values, x0=tuple(float(v) for v in x0), dphi=dphi)
+    rows = (1.0, 1.0, 1.0, 1.0)
+    if mc.row_scale:  # drawn last, so the other draws do not depend on it
+        rows = tuple(float(rng.uniform(mc.row_scale[2 * i], mc.row_scale[2 * i + 1])) for i in range(4))
+    return Sample(index, *values, x0=tuple(float(v) for v in x0), dphi=dphi, row_scale=rows)
 
 
 # -- running (in any process) --------------------------------------------------------------------
@@ -136,12 +142,14 @@ def run_sample(design: Design, cl: Any, sample: Sample) -> dict[str, Any]:
             "uncertainty_b_scale": sample.uncertainty_b_scale,
             "friction_scale": base_friction * sample.friction_scale,
             "backlash_width": sample.backlash_width,
+            "uncertainty_rows": np.array(sample.row_scale),
         }
     )
     result = cl.run(p=p, x0=np.array(sample.x0), dphi=sample.dphi, warn=False)
     row: dict[str, Any] = {"index": sample.index}
     row.update({key: getattr(sample, key) for key in DRAWN})
     row.update(dict(zip(X0_COLUMNS, sample.x0, strict=True)))
+    row.update(dict(zip(ROW_COLUMNS, sample.row_scale, strict=True)))
     row["status"] = result.status
     row["rho_h"] = float(result.rho_h)
     if result.status == "ok":

@@ -135,6 +135,7 @@ class Plant:
         self._j = ps.add("backlash_width", spec.backlash_width)
         self._da = ps.add("uncertainty_scale", spec.uncertainty_scale if spec.uncertainty else 0.0)
         self._db = ps.add("uncertainty_b_scale", spec.uncertainty_b_scale if spec.uncertainty else 0.0)
+        self._rows = ps.add("uncertainty_rows", np.array(spec.uncertainty_rows))
         self._u_max = ps.add("u_max", spec.u_max)
         # The motor side sees the spring torque reflected through the gear in the
         # consistent variant only; the paper's structure applies it unscaled.
@@ -173,7 +174,7 @@ class Plant:
 
         ax = A @ x
         nominal = ax + B * ua
-        delta_a = self._da * ax
+        delta_a = self._da * (self._rows * ax)
         delta_b = self._db * B
         no_fric = nominal + delta_a + delta_b * ua
         ijm, ijl = self._inv_j_m, self._inv_j_l

@@ -189,50 +189,40 @@ def _signal(r: SimResult, q: str) -> np.ndarray:
     return r.states[int(q[1]) - 1]
 
 
-def write_figures(results: dict[bool, dict[str, SimResult]], out: Path) -> list[Path]:
-    """Write the figures matching the paper's Figures 6-19 (PNG) and return their paths."""
+def _plot(
+    results: dict[str, SimResult], q: str, label: str, title: str, path: Path, until: float | None = None
+) -> Path:
+    """One paper-style figure: signal ``q`` of the three controllers overlaid (the project's plot style)."""
     import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plotting import STYLE, TIME_LABEL, _figure, _line, save
 
+    with matplotlib.rc_context(STYLE):
+        fig, (ax,) = _figure(1, height=3.2)
+        for i, kind in enumerate(KINDS):
+            r = results[kind]
+            sel = slice(None) if until is None else r.time <= until
+            scale = 1.0 if until is None else 1e3
+            ax.plot(r.time[sel] * scale, _signal(r, q)[sel], label=kind.upper(), **_line(i))
+        ax.set_xlabel(TIME_LABEL if until is None else "time t (ms)")
+        ax.set_ylabel(label)
+        ax.set_title(title, loc="left")
+        ax.legend(loc="best", frameon=False)
+        return save(fig, path)
+
+
+def write_figures(results: dict[bool, dict[str, SimResult]], out: Path) -> list[Path]:
+    """Write the figures matching the paper's Figures 6-19 (PNG) and return their paths."""
     paths = []
-    styles = {"qismc": ("C0", "-"), "ismc": ("C1", "--"), "smc": ("C2", ":")}
     for unc in (False, True):
         tag = "with" if unc else "without"
         for nums, q, label in _FIGS:
             num = nums[1] if unc else nums[0]
-            fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
-            for kind in KINDS:
-                r = results[unc][kind]
-                c, ls = styles[kind]
-                ax.plot(r.time, _signal(r, q), color=c, ls=ls, lw=1.2, label=kind.upper())
-            ax.set_xlabel("time t (s)")
-            ax.set_ylabel(label)
-            ax.set_title(f"Figure {num}: {label.split(' (')[0]} {tag} uncertainties")
-            ax.grid(True, alpha=0.3)
-            ax.legend(loc="best")
-            fig.tight_layout()
-            path = out / f"figure{num:02d}_{q}_{tag}.png"
-            fig.savefig(path)
-            plt.close(fig)
-            paths.append(path)
+            title = f"Figure {num}: {label.split(' (')[0]} {tag} uncertainties"
+            paths.append(_plot(results[unc], q, label, title, out / f"figure{num:02d}_{q}_{tag}.png"))
         # Figures 12 / 19: comparison of u over the first 20 ms, where the controllers differ most.
         num = 19 if unc else 12
-        fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
-        for kind in KINDS:
-            r = results[unc][kind]
-            c, ls = styles[kind]
-            sel = r.time <= 0.02
-            ax.plot(r.time[sel] * 1e3, r.u[sel], color=c, ls=ls, lw=1.2, label=kind.upper())
-        ax.set_xlabel("time t (ms)")
-        ax.set_ylabel("control voltage u (V)")
-        ax.set_title(f"Figure {num}: comparison of u {tag} uncertainties (first 20 ms)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best")
-        fig.tight_layout()
+        title = f"Figure {num}: comparison of u {tag} uncertainties (first 20 ms)"
         path = out / f"figure{num:02d}_u_comparison_{tag}.png"
-        fig.savefig(path)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_plot(results[unc], "u", "control voltage u (V)", title, path, until=0.02))
     return paths

@@ -75,6 +75,8 @@ class ParamSet:
         for name, v, pattern in zip(self.names, self._values, self._patterns, strict=True):
             if name in updates:
                 new = np.asarray(updates[name], dtype=float)
+                if new.size == 1 and v.size > 1 and pattern is None:
+                    new = np.full(v.shape, float(new.ravel()[0]))
                 if pattern is not None:
                     rows, cols = pattern.get_triplet()
                     new = new.reshape(pattern.size1(), pattern.size2())[rows, cols]

@@ -67,6 +67,7 @@ BAD = [
     ("x0.toml", "[simulation]\nx0 = [0.0, 0.0, nan, 0.0]\n", "simulation.x0[2]: must be finite"),
     ("name.toml", "name = '3d'\n", "name: '3d' is not a C identifier"),
     ("choice.toml", "[controller]\nkind = 'qsmc'\n", "did you mean 'qismc'?"),
+    ("rows.toml", "[montecarlo]\nrow_scale = [0.1, 0.0, 0, 0, 0, 0, 0, 0]\n", "row 1: min 0.1 > max 0; swap them"),
 ]
 
 

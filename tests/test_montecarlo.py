@@ -223,6 +223,40 @@ def test_sample_run_matches_the_design_with_those_values():
         assert row[key] == pytest.approx(getattr(m, key), rel=REL_SAME_CODE), key
 
 
+def test_per_row_delta_a_scales_are_drawn_and_applied():
+    rows = [0.0, 0.1, -0.1, 0.0, 0.5, 0.5, 1.0, 2.0]
+    design = load_design(
+        DESIGN,
+        [
+            *_settings(SHORT),
+            f"montecarlo.row_scale={rows!r}",
+            "montecarlo.friction_scale=[1.0, 1.0]",
+            "montecarlo.dphi_amplitude=[0.0, 0.0]",
+        ],
+    )
+    s = draw(design, 5, 1)
+    base = draw(design.replace(["montecarlo.row_scale=[]"]), 5, 1)
+    # Drawn last: every other quantity is the same as without per-row ranges.
+    assert [getattr(s, k) for k in DRAWN] == [getattr(base, k) for k in DRAWN] and s.x0 == base.x0
+    for i, r in enumerate(s.row_scale):
+        assert rows[2 * i] <= r <= rows[2 * i + 1]
+    assert s.row_scale[2] == 0.5
+    row = run_sample(design, closed_loop(design), s)
+    direct = design.replace(
+        [
+            "plant.uncertainty=true",
+            f"plant.uncertainty_scale={s.uncertainty_scale!r}",
+            f"plant.uncertainty_b_scale={s.uncertainty_b_scale!r}",
+            f"plant.backlash_width={s.backlash_width!r}",
+            f"plant.uncertainty_rows={list(s.row_scale)!r}",
+        ]
+    )
+    m = metrics(closed_loop(direct).run(x0=np.array(s.x0)))
+    for key in KEYS:
+        assert row[key] == pytest.approx(getattr(m, key), rel=REL_SAME_CODE), key
+    assert row["row_scale_3"] == 0.5
+
+
 # -- local backend, storage, summary -------------------------------------------------------------------
 def test_local_results_do_not_depend_on_workers_or_batching(reference: Path, tmp_path: Path):
     design = load_design(DESIGN, _settings(SHORT))

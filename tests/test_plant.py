@@ -124,3 +124,12 @@ def test_plant_rhs_matches_hand_computation_at_x0() -> None:
     assert xdot[1] == pytest.approx(acc2, rel=1e-12)
     assert xdot[3] == pytest.approx(acc4, rel=1e-12)
     assert math.isclose(xdot[0], 0.0) and math.isclose(xdot[2], 0.0)
+
+
+def test_per_row_delta_a_multiplies_each_row() -> None:
+    rows = np.array([0.0, 2.0, 0.5, -1.0])
+    plant = Plant(PlantSpec(uncertainty=True, uncertainty_rows=tuple(rows), friction=False, backlash="none"))
+    x = np.array([0.1, 20.0, 0.05, -3.0])
+    xdot = np.array(plant.function()(x, 0.0, 0.0, plant.params.values)).ravel()
+    expected = plant.A @ x + 0.1 * rows * (plant.A @ x)
+    assert np.allclose(xdot, expected, rtol=1e-12)
