@@ -142,10 +142,10 @@ def bench_sim(args: argparse.Namespace) -> int:
     cl = closed_loop(design)
     x0 = np.array(design.simulation.x0)
     t = time.perf_counter()
-    cl.run()
+    cl.run(warn=False)
     print(f"first call (generate + compile or load from cache): {time.perf_counter() - t:.3f} s")
-    ours = _best(lambda: cl.run(), args.repeat)
-    r = cl.run()
+    ours = _best(lambda: cl.run(warn=False), args.repeat)
+    r = cl.run(warn=False)
     hw = handwritten_library()
     prm = handwritten_parameters(cl)
     w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]

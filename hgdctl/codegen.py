@@ -440,22 +440,8 @@ def run_c(design: Design, compiled: CompiledExport) -> tuple[SimResult, int]:
         if status != "ok":
             break
     W, L = W[:n].T, L[:n].T
-    res = SimResult(
-        time=np.arange(n) * sim.log_period,
-        states=W[:4],
-        u=L[0],
-        u0=L[2],
-        u1=L[3],
-        e=W[0] / cl.plant.r - W[2],
-        s=L[1],
-        z=W[4],
-        int_u2=float(W[5, -1]),
-        int_e2=float(W[6, -1]),
-        dt=h,
-        ts=sim.ts,
-        log_period=sim.log_period,
-        status=status,
-        name=design.name,
+    res = SimResult.from_logs(
+        W, (L[0], L[1], L[2], L[3]), cl.plant.r, h, sim.ts, sim.log_period, status, name=design.name
     )
     return res, samples
 

@@ -162,6 +162,10 @@ class Explorer:
     warn : bool
         Let `hgdctl.simulate.CoarseStepWarning` through when a variant's fast poles make the
         RK4 step too coarse.
+    dt : float, optional
+        RK4 step of every variant (s). Default: the base design's ``simulation.dt`` or, when
+        that is 0, the automatic step of the base design, found once; each variant's run is
+        still checked against it (``warn``).
 
     Notes
     -----
@@ -170,10 +174,18 @@ class Explorer:
     closed loop of that structure, built and compiled once, then cached.
     """
 
-    def __init__(self, design: Design, warn: bool = True) -> None:
+    def __init__(self, design: Design, warn: bool = True, dt: float | None = None) -> None:
         self.base = design
         self.warn = warn
         self.loop: ClosedLoop = closed_loop(design)
+        self._dt = dt or design.simulation.dt or None
+
+    @property
+    def dt(self) -> float:
+        """The RK4 step of the variants (s), found from the base design on first use."""
+        if self._dt is None:
+            self._dt = self.loop.run(warn=False).dt
+        return self._dt
 
     def variant(self, nominal: Mapping[str, Any] | None = None, controller: Mapping[str, Any] | None = None) -> Design:
         """Return the base design with nominal and controller overrides applied and validated."""
@@ -213,7 +225,7 @@ class Explorer:
         nom = design_nominal(design.nominal, loop.plant.nominal_ss(), design.source)
         gains = {k: getattr(design.controller, k) for k in RUNTIME_GAINS}
         p = loop.parameters_with(controller={"K": nom.K.ravel(), "C": np.array(design.nominal.C), **gains})
-        result = loop.run(p=p, warn=self.warn)
+        result = loop.run(p=p, dt=self.dt, warn=self.warn)
         return _exploration(design, loop, nom, result, label or describe(design), t0)
 
 
@@ -224,11 +236,14 @@ def _exploration(design: Design, loop: ClosedLoop, nom: NominalDesign, result: S
     return Exploration(label, design, nom, eig, result, metrics(result), time.perf_counter() - t0)
 
 
-def explore(design: Design, label: str | None = None) -> Exploration:
-    """Evaluate a design as it stands (its own compiled loop and parameters, as `simulate` does)."""
+def explore(design: Design, label: str | None = None, dt: float | None = None, warn: bool = True) -> Exploration:
+    """Evaluate a design as it stands (its own compiled loop and parameters, as `simulate` does).
+
+    ``dt`` overrides the RK4 step (s); default the design's own choice. ``warn`` as in `Explorer`.
+    """
     t0 = time.perf_counter()
     loop = closed_loop(design)
-    return _exploration(design, loop, loop.nominal, loop.run(), label or design.name, t0)
+    return _exploration(design, loop, loop.nominal, loop.run(dt=dt, warn=warn), label or design.name, t0)
 
 
 def describe(design: Design) -> str:

@@ -48,11 +48,7 @@ TABLE4_KEYS = ("steady_state_error", "max_overshoot", "settling_time", "sum_e2")
 def paper_design(kind: str, uncertainty: bool = False) -> Design:
     """Return the built-in paper design of a controller kind (as ``designs/paper-<kind>.toml``)."""
     base = Design(name=f"paper_{kind}", description=f"Paper's {kind.upper()} scenario.")
-    over = [
-        f"controller.kind={kind!r}",
-        f"plant.uncertainty={'true' if uncertainty else 'false'}",
-        "simulation.dt=1e-6",
-    ]
+    over = [f"controller.kind={kind!r}", f"plant.uncertainty={'true' if uncertainty else 'false'}"]
     return base.replace([o.replace("'", '"') for o in over])
 
 

@@ -21,12 +21,14 @@ int u^2 dt and int e^2 dt.
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 
 from .build import build_library, generate
 from .controller import Controller
@@ -37,10 +39,18 @@ from .plant import Plant
 
 #: RK4's stability limit on the negative real axis, |lambda| h <= 2.785.
 RK4_REAL_LIMIT = 2.785
-#: Automatic step: |lambda_max| h at x0 is kept at or below this (accuracy, not stability).
+#: Automatic step, accuracy: |lambda_max| h at x0 is kept at or below this.
 AUTO_STEP_RATIO = 0.5
+#: Automatic step, stability: |lambda_max| h along the run is kept at or below this (< 2.785).
+AUTO_STABILITY_RATIO = 2.0
+#: Automatic step: at most this many refinements after the first (pilot) run.
+AUTO_STEP_REFINEMENTS = 3
 #: A run whose |state| exceeds this is reported as diverged (rad, rad/s).
 DIVERGENCE_BOUND = 1e9
+#: The step check looks at the states up to this many times more often than the log.
+DENSE_CHECK = 20
+#: The automatic step is never refined below this (s); a loop that needs less is warned about.
+MIN_AUTO_STEP = 1e-8
 #: The automatic step never exceeds this (s).
 MAX_AUTO_STEP = 1e-5
 
@@ -83,7 +93,8 @@ class SimResult:
         ``ok``, or ``diverged``: a non-finite state (the logs stop there) or
         |state| > `DIVERGENCE_BOUND`.
     rho_h : float
-        Largest |lambda| dt of the closed-loop Jacobian at x0 (RK4 is stable below 2.785).
+        Largest |lambda| dt of the closed-loop Jacobian over the logged states (RK4 is
+        stable below 2.785); 0 when not checked (``warn=False`` with a fixed step).
     """
 
     time: np.ndarray
@@ -103,6 +114,41 @@ class SimResult:
     rho_h: float = 0.0
     name: str = ""
     meta: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_logs(
+        cls,
+        W: np.ndarray,
+        law: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        gear_ratio: float,
+        dt: float,
+        ts: float,
+        log_period: float,
+        status: str = "ok",
+        rho_h: float = 0.0,
+        name: str = "",
+    ) -> SimResult:
+        """Build a result from the logged loop state W = [x; z; int u^2; int e^2] (7 x n) and (u, s, u0, u1)."""
+        u, s, u0, u1 = law
+        n = W.shape[1]
+        return cls(
+            time=np.arange(n) * log_period,
+            states=W[:4],
+            u=u,
+            u0=u0,
+            u1=u1,
+            e=W[0] / gear_ratio - W[2],
+            s=s,
+            z=W[4],
+            int_u2=float(W[5, -1]),
+            int_e2=float(W[6, -1]),
+            dt=dt,
+            ts=ts,
+            log_period=log_period,
+            status=status,
+            rho_h=rho_h,
+            name=name,
+        )
 
     @property
     def outputs(self) -> np.ndarray:
@@ -150,6 +196,20 @@ int hgd_run_cont(const double* w0, const double* p, const double* dphi, long n_l
     memcpy(W + (k + 1) * NW, w, sizeof(w));
     if (!hgd_finite(w, NW)) return (int)(k + 1);
     hgd_log_law(w, p + NPP, L + 4 * (k + 1), arg, res, iw, work);
+  }
+  return 0;
+}
+
+/* Jacobians (5 x 5, column-major) of the continuous closed loop at n logged states W (n x NW). */
+int hgd_jacobians(const double* W, long n, const double* p, double* J) {
+  double pe[NPC + 1];
+  const casadi_real* arg[SZ_ARG]; casadi_real* res[SZ_RES];
+  casadi_int iw[SZ_IW + 1]; casadi_real work[SZ_W + 1];
+  memcpy(pe, p, sizeof(double) * NPC);
+  pe[NPC] = 0.0;
+  for (long k = 0; k < n; ++k) {
+    arg[0] = W + k * NW; arg[1] = pe; res[0] = J + 25 * k;
+    cl_jac(arg, res, iw, work, 0);
   }
   return 0;
 }
@@ -251,7 +311,7 @@ class ClosedLoop:
         xqdot = ca.vertcat(fplant(xq[:4], uh, dphi, pp), uh**2, pl.error(xq[:4]) ** 2)
         self.plant_rhs = ca.Function("plant_rhs", [xq, ca.vertcat(pp, dphi, uh)], [xqdot])
         self.plant_step = ca.simpleRK(self.plant_rhs, 1, 4).expand()
-        jac = ca.jacobian(wdot[:5], w[:5])
+        jac = ca.densify(ca.jacobian(wdot[:5], w[:5]))
         self.jacobian = ca.Function("cl_jac", [w, pe], [jac])
 
     @property
@@ -275,11 +335,27 @@ class ClosedLoop:
         jac = np.array(self.jacobian(w, np.r_[p, 0.0]))
         return float(np.max(np.abs(np.linalg.eigvals(jac))))
 
-    def auto_step(self, x0: np.ndarray) -> float:
-        """Step from the fastest mode at x0: |lambda| h <= AUTO_STEP_RATIO, at most MAX_AUTO_STEP."""
-        rho = self.spectral_radius(x0, self.controller.init(x0))
-        h = min(MAX_AUTO_STEP, AUTO_STEP_RATIO / rho)
-        return _nice_floor(h)
+    def trajectory_radius(self, W: np.ndarray, p: np.ndarray | None = None) -> float:
+        """Largest |eigenvalue| of the closed loop's Jacobian over logged loop states W (n x 7) (1/s)."""
+        p = np.ascontiguousarray(self.parameters if p is None else p, dtype=float)
+        W = np.ascontiguousarray(W, dtype=float)
+        n = W.shape[0]
+        J = np.zeros((n, 5, 5))
+        self.library().hgd_jacobians(_ptr(W), n, _ptr(p), _ptr(J))
+        jac = J.transpose(0, 2, 1)  # column-major blocks
+        jac = jac[np.all(np.isfinite(jac), axis=(1, 2))]
+        if jac.shape[0] == 0:
+            return math.inf
+        return _max_spectral_radius(jac)
+
+    def auto_step(self, x0: np.ndarray, p: np.ndarray | None = None) -> float:
+        """Accuracy step from the fastest mode at x0: |lambda| h <= AUTO_STEP_RATIO, at most MAX_AUTO_STEP.
+
+        `run` then refines it so that |lambda| h <= AUTO_STABILITY_RATIO along the whole run.
+        """
+        p = self.parameters if p is None else p
+        rho = self.spectral_radius(x0, float(self.controller.function("init")(x0, p[self.n_plant :])), p)
+        return _nice_floor(min(MAX_AUTO_STEP, AUTO_STEP_RATIO / rho))
 
     # -- compiled run ----------------------------------------------------------------
     def library(self) -> ctypes.CDLL:
@@ -290,6 +366,7 @@ class ClosedLoop:
                 _flatten("ctrl_step", self.controller.function("step")),
                 _flatten("plant_step", self.plant_step),
                 _flatten("ctrl_law", self.controller.function("law")),
+                _flatten("cl_jac", self.jacobian),
             ]
             sizes = {
                 "SZ_ARG": max(f.sz_arg() for f in fns),
@@ -306,6 +383,8 @@ class ClosedLoop:
             lib = build_library(source, "hgdsim")
             lib.hgd_run_cont.restype = ctypes.c_int
             lib.hgd_run_cont.argtypes = [_DBL, _DBL, _DBL, ctypes.c_long, ctypes.c_long, ctypes.c_double, _DBL, _DBL]
+            lib.hgd_jacobians.restype = ctypes.c_int
+            lib.hgd_jacobians.argtypes = [_DBL, ctypes.c_long, _DBL, _DBL]
             lib.hgd_run_sampled.restype = ctypes.c_int
             lib.hgd_run_sampled.argtypes = [
                 _DBL,
@@ -355,61 +434,97 @@ class ClosedLoop:
         x0 : ndarray, optional
             Initial state (default: ``simulation.x0``).
         dt : float, optional
-            RK4 step (s); default ``simulation.dt`` or the automatic step.
+            RK4 step (s); default ``simulation.dt``, or when that is 0 the automatic step:
+            |lambda_max| dt <= AUTO_STEP_RATIO at x0, then halved-and-rerun until
+            |lambda_max| dt <= AUTO_STABILITY_RATIO over the logged states of the run.
         dphi : ndarray, optional
             Delta phi per log interval (rad); default the seeded sequence of the design.
         warn : bool
-            Emit `CoarseStepWarning` when |lambda_max| dt at x0 exceeds RK4's limit.
+            Check the finished run: emit `CoarseStepWarning` when |lambda_max| dt over its
+            logged states exceeds RK4's stability limit 2.785.
         """
         sim = self.design.simulation
         p = np.ascontiguousarray(self.parameters if p is None else p, dtype=float)
         x0 = np.array(sim.x0 if x0 is None else x0, dtype=float)
         if not np.all(np.isfinite(x0)):
             raise SimulationError(f"{self.design.source}: simulation.x0: must be finite, got {x0.tolist()}")
-        h, n_log, m, n_sub = self.timing(dt)
-        ct = self.controller
-        z0 = float(ct.function("init")(x0, p[self.n_plant :]))
-        rho_h = self.spectral_radius(x0, z0, p) * h
-        if warn and rho_h > RK4_REAL_LIMIT:
-            warnings.warn(
-                f"{self.design.source}: dt = {h:.3g} s is too coarse: |lambda_max| dt = {rho_h:.3g} at x0 exceeds "
-                f"RK4's limit {RK4_REAL_LIMIT}; use simulation.dt <= {RK4_REAL_LIMIT * h / rho_h:.2g}",
-                CoarseStepWarning,
-                stacklevel=2,
-            )
+        # The step check concerns the continuous loop; a sampled-data loop holds u between samples.
+        auto = not (dt or sim.dt) and sim.ts == 0
+        check = (warn or auto) and sim.ts == 0
+        h, n_log, m, n_sub = self.timing(self.auto_step(x0, p) if auto else dt)
         if dphi is None:
             dphi = self.plant.dphi_sequence(n_log, sim.log_period)
         dphi = np.ascontiguousarray(dphi, dtype=float)
+        result, dense = self._run(p, x0, dphi, h, n_log, m, n_sub, check)
+        if not check:
+            return result
+        rho = self.trajectory_radius(dense, p)
+        for _ in range(AUTO_STEP_REFINEMENTS if auto else 0):
+            if rho * h <= AUTO_STABILITY_RATIO * (1 + 1e-9) or h <= MIN_AUTO_STEP * (1 + 1e-9):
+                break
+            # At most a factor 4 per refinement: an unstable pilot run can show spurious huge modes.
+            h, n_log, m, n_sub = self.timing(_nice_floor(max(h / 4, AUTO_STABILITY_RATIO / rho, MIN_AUTO_STEP)))
+            result, dense = self._run(p, x0, dphi, h, n_log, m, n_sub, check)
+            rho = self.trajectory_radius(dense, p)
+        result = dataclasses.replace(result, rho_h=rho * result.dt)
+        if warn and result.rho_h > RK4_REAL_LIMIT:
+            warnings.warn(
+                f"{self.design.source}: dt = {result.dt:.3g} s is too coarse: |lambda_max| dt reaches "
+                f"{result.rho_h:.3g} along the run, beyond RK4's stability limit {RK4_REAL_LIMIT}; use "
+                f"simulation.dt <= {_nice_floor(AUTO_STABILITY_RATIO / rho):.2g} (or 0 to choose it)",
+                CoarseStepWarning,
+                stacklevel=2,
+            )
+        return result
+
+    def _run(
+        self, p: np.ndarray, x0: np.ndarray, dphi: np.ndarray, h: float, n_log: int, m: int, n_sub: int, dense: bool
+    ) -> tuple[SimResult, np.ndarray]:
+        """One compiled run; also return the loop states (n x 7) on a grid up to DENSE_CHECK times finer."""
+        sim = self.design.simulation
+        # Stiff episodes (x2 crossing 0 under QISMC) last far less than a log period: the
+        # step check looks at the states on a finer grid of the same run.
+        d = math.gcd(n_sub, DENSE_CHECK) if dense else 1
+        nl, ns = n_log * d, n_sub // d
+        z0 = float(self.controller.function("init")(x0, p[self.n_plant :]))
         w0 = np.ascontiguousarray(np.r_[x0, z0, 0.0, 0.0])
-        W = np.zeros((n_log + 1, 7))
-        L = np.zeros((n_log + 1, 4))  # u, s, u0, u1 at the log instants
+        W = np.zeros((nl + 1, 7))
+        L = np.zeros((nl + 1, 4))  # u, s, u0, u1 at the log instants
         lib = self.library()
         if sim.ts > 0:
-            code = lib.hgd_run_sampled(_ptr(w0), _ptr(p), _ptr(dphi), n_log, m, n_sub, h, _ptr(W), _ptr(L))
+            code = lib.hgd_run_sampled(_ptr(w0), _ptr(p), _ptr(dphi), nl, m, ns, h, _ptr(W), _ptr(L))
         else:
-            code = lib.hgd_run_cont(_ptr(w0), _ptr(p), _ptr(dphi), n_log, n_sub, h, _ptr(W), _ptr(L))
-        n = n_log + 1 if code == 0 else code
-        W = W[:n].T
-        status = "ok" if code == 0 and np.max(np.abs(W[:4])) <= DIVERGENCE_BOUND else "diverged"
-        u, s, u0, u1 = L[:n].T
-        return SimResult(
-            time=np.arange(n) * sim.log_period,
-            states=W[:4],
-            u=u,
-            u0=u0,
-            u1=u1,
-            e=W[0] / self.plant.r - W[2],
-            s=s,
-            z=W[4],
-            int_u2=float(W[5, -1]),
-            int_e2=float(W[6, -1]),
-            dt=h,
-            ts=sim.ts,
-            log_period=sim.log_period,
-            status=status,
-            rho_h=rho_h,
-            name=self.design.name,
+            dp = np.ascontiguousarray(np.repeat(dphi, d))
+            code = lib.hgd_run_cont(_ptr(w0), _ptr(p), _ptr(dp), nl, ns, h, _ptr(W), _ptr(L))
+        n = nl + 1 if code == 0 else code
+        fine = W[:n]
+        W, L = fine[::d].T, L[:n:d]
+        status = "ok" if code == 0 and np.max(np.abs(fine[:, :4])) <= DIVERGENCE_BOUND else "diverged"
+        u, s, u0, u1 = L.T
+        result = SimResult.from_logs(
+            W, (u, s, u0, u1), self.plant.r, h, sim.ts, sim.log_period, status, 0.0, self.design.name
         )
+        if code == 0 and d > 1:  # quadratures at the true end of the run
+            result = dataclasses.replace(result, int_u2=float(fine[-1, 5]), int_e2=float(fine[-1, 6]))
+        return result, fine
+
+
+def _max_spectral_radius(jac: np.ndarray, chunk: int = 256) -> float:
+    """Exact max over k of the spectral radius of jac[k] (n x m x m), computing few eigenvalues.
+
+    rho(J) <= ||D^-1 J D||_inf for any diagonal D; with D balancing the first matrix the
+    bound is tight, and matrices whose bound is below the best radius found are skipped.
+    """
+    _, (scale, _) = scipy.linalg.matrix_balance(jac[0], permute=False, separate=True)
+    bound = np.max(np.sum(np.abs(jac * (scale[None, None, :] / scale[None, :, None])), axis=2), axis=1)
+    order = np.argsort(-bound)
+    best = 0.0
+    for start in range(0, order.size, chunk):
+        idx = order[start : start + chunk]
+        if bound[idx[0]] <= best:
+            break
+        best = max(best, float(np.max(np.abs(np.linalg.eigvals(jac[idx])))))
+    return best
 
 
 def _flatten(name: str, f: ca.Function) -> ca.Function:

@@ -7,6 +7,11 @@
 # the full nonlinear closed loop (QISMC around u0). Each slider change re-simulates the
 # paper scenario with the compiled loop (the gain K is a runtime parameter: no
 # recompilation); the button adds the current variant to a side-by-side comparison.
+#
+# The loop runs as firmware will run it: the controller sampled every Ts = 10 µs with a
+# zero-order hold. (The paper's continuous-time QISMC needs RK4 steps of 50 ns for the
+# mu law and does not resolve at all for some LQR gains: its u1 = -N(s)/b(x) becomes a
+# relay when x2 crosses 0.)
 
 # %%
 from pathlib import Path
@@ -17,7 +22,7 @@ from hgdctl import plotting
 from hgdctl.explore import Comparison, Explorer, U0Panel, lqr_variant, mu_variant, notebook_design, place_variant
 
 ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
-design = notebook_design(ROOT / "designs" / "paper-qismc.toml")
+design = notebook_design(ROOT / "designs" / "paper-qismc.toml", ["simulation.ts=1e-5"])
 explorer = Explorer(design)
 
 # %% [markdown]
@@ -39,7 +44,7 @@ comparison = Comparison()
 for label, variant in [
     ("mu, k = 5 (paper)", mu_variant(5.0)),
     ("place", place_variant([-300 + 5000j, -300 - 5000j, -2400, -60])),
-    ("lqr", lqr_variant([1e6, 1.0, 1e8, 1.0], 1e-6)),
+    ("lqr", lqr_variant([1.0, 1.0, 1e6, 1.0], 1e-6)),
 ]:
     ex = explorer.evaluate(variant, label=label)
     comparison.add(ex)

@@ -71,6 +71,8 @@ def _linear(horizon: float = 0.2):
             "plant.backlash": "none",
             "controller.kind": "none",
             "simulation.horizon": horizon,
+            "simulation.ts": 0.0,  # continuous-time u0, as expm assumes
+            "simulation.dt": 1e-6,
         }
     )
 
@@ -86,15 +88,18 @@ def _assert_same_run(a, b) -> None:
     [
         (mu_variant(8.0), None),
         (place_variant([-150 + 5000j, -150 - 5000j, -2400, -90]), None),
-        (lqr_variant([1e6, 1.0, 1e8, 1.0], 1e-6), {"epsilon": 0.5, "lambda0": 80.0}),
+        (lqr_variant([1.0, 1.0, 1e6, 1.0], 1e-6), {"epsilon": 0.5, "lambda0": 80.0}),
         (None, {"kind": "smc", "epsilon": 0.3, "smc_k": 7.0}),
     ],
     ids=["mu", "place", "lqr+gains", "structural-smc"],
 )
 def test_variant_equals_a_freshly_built_design(nominal, controller) -> None:
-    ex = Explorer(_paper(horizon=SHORT))
+    # Parameter plumbing only: the continuous QISMC loop with an LQR u0 is too stiff for any
+    # practical RK4 step (hgdctl warns about it), which does not matter for this comparison.
+    ex = Explorer(_paper(horizon=SHORT), warn=False)
     got = ex.evaluate(nominal, controller)
-    fresh = explore(ex.variant(nominal, controller))  # a closed loop built from the variant's own design
+    # A closed loop built from the variant's own design, at the explorer's step.
+    fresh = explore(ex.variant(nominal, controller), dt=ex.dt, warn=False)
     assert fresh.result.dt == got.result.dt
     _assert_same_run(got, fresh)
     np.testing.assert_allclose(got.eigenvalues, fresh.eigenvalues, rtol=SAME_RTOL)
@@ -107,7 +112,7 @@ def test_resimulation_is_fast_after_the_first_call() -> None:
     got = ex.evaluate(mu_variant(7.0))
     wall = time.perf_counter() - t0
     assert got.result.time[-1] == pytest.approx(0.2)
-    assert got.result.dt == 1e-6
+    assert got.result.dt == ex.dt == pytest.approx(5e-8, rel=1e-12)  # the base design's automatic step
     print(f"re-simulation of the paper scenario: {wall * 1e3:.1f} ms (evaluate reports {got.elapsed * 1e3:.1f} ms)")
     assert wall < SPEED_LIMIT
 
@@ -131,8 +136,8 @@ def test_mu_law_eigenvalues_are_minus_k_and_the_zeros_of_abc() -> None:
 
 
 def test_lqr_eigenvalues_are_the_stable_hamiltonian_eigenvalues() -> None:
-    Q, R = np.array([1e6, 1.0, 1e8, 1.0]), 1e-6
-    ex = Explorer(_paper(horizon=SHORT))
+    Q, R = np.array([1.0, 1.0, 1e6, 1.0]), 1e-6
+    ex = Explorer(_paper(horizon=SHORT), warn=False)  # eigenvalues only (see the test above)
     got = ex.evaluate(lqr_variant(Q, R))
     A, B = ex.loop.plant.A, ex.loop.plant.B
     H = np.block([[A, -B @ B.T / R], [-np.diag(Q), -A.T]])
@@ -229,7 +234,8 @@ def test_layer_panel_gains_match_fresh_designs() -> None:
     assert list(comp.items) == ["smc", "ismc", "qismc"]
     for kind, item in comp.items.items():
         fresh = simulate(
-            base.replace({"controller.kind": kind, **{f"controller.{k}": v for k, v in panel.gains().items()}})
+            base.replace({"controller.kind": kind, **{f"controller.{k}": v for k, v in panel.gains().items()}}),
+            dt=item.result.dt,  # the explorer runs every kind at the base design's step
         )
         assert item.design.controller.epsilon == 0.25
         assert item.metrics.sum_e2 == pytest.approx(fresh.e @ fresh.e, rel=SAME_RTOL)

@@ -9,7 +9,7 @@ import scipy.linalg
 
 from hgdctl.design import Design, load_design
 from hgdctl.metrics import metrics
-from hgdctl.simulate import AUTO_STEP_RATIO, RK4_REAL_LIMIT, CoarseStepWarning, closed_loop
+from hgdctl.simulate import AUTO_STABILITY_RATIO, AUTO_STEP_RATIO, RK4_REAL_LIMIT, CoarseStepWarning, closed_loop
 
 LINEAR = ["plant.friction=false", 'plant.backlash="none"', "plant.uncertainty=false"]
 #: Linear plant + linear feedback vs expm (relative to each state's peak).
@@ -43,25 +43,34 @@ def test_rk4_order_fitted_from_errors() -> None:
     assert abs(order - 4.0) < ORDER_TOL
 
 
-def test_halving_dt_converges_on_the_paper_scenario() -> None:
-    """SMC and ISMC converge in all four metrics; QISMC in overshoot only.
+def test_halving_the_automatic_step_converges_on_the_paper_scenario() -> None:
+    """All three paper designs, both scenarios: the four metrics move by < 0.5 % when dt halves.
 
-    The settling time is beyond the horizon in all runs (the dead zone keeps e cycling
-    at about 1.7e-3 rad, above the 2 % band of 1e-3 rad). QISMC's max|u| and int e^2 dt
-    do not converge: with s far from 0, u1 = -(lambda0 s + eta tanh(s/eps)) / b(x) spikes
-    when x2 crosses 0 (b(x) = 1 + |x'B| falls to sigma), a relay whose timing depends on
-    the step, and the sign-type friction and dead zone make the trajectory chaotic.
+    The settling time is beyond the horizon in every run (the dead zone keeps e cycling at
+    about 1.7e-3 rad, above the 2 % band of 1e-3 rad): it "converges" as "never settles".
     """
     for kind in ("smc", "ismc", "qismc"):
-        d = load_design(f"designs/paper-{kind}.toml")
-        cl = closed_loop(d)
-        a, b = metrics(cl.run(dt=1e-6)), metrics(cl.run(dt=5e-7))
-        keys = ("max_overshoot",) if kind == "qismc" else ("max_overshoot", "max_abs_u", "int_e2")
-        for key in keys:
-            va, vb = getattr(a, key), getattr(b, key)
-            assert abs(va - vb) <= CONVERGENCE_RTOL * abs(vb), (kind, key, va, vb)
-        # Neither run settles before the end of the horizon (a property of the plant, not of dt).
-        assert min(a.settling_time, b.settling_time) > 0.95 * d.simulation.horizon
+        for unc in ("false", "true"):
+            d = load_design(f"designs/paper-{kind}.toml", [f"plant.uncertainty={unc}"])
+            cl = closed_loop(d)
+            ra = cl.run()
+            a, b = metrics(ra), metrics(cl.run(dt=ra.dt / 2))
+            for key in ("max_overshoot", "max_abs_u", "int_e2"):
+                va, vb = getattr(a, key), getattr(b, key)
+                assert abs(va - vb) <= CONVERGENCE_RTOL * abs(vb), (kind, unc, key, va, vb)
+            assert min(a.settling_time, b.settling_time) > 0.95 * d.simulation.horizon
+
+
+def test_qismc_at_a_coarse_step_is_flagged_and_wrong() -> None:
+    """At dt = 1e-6 the QISMC loop's stiff mode (x2 near 0, |lambda| up to ~3e7 1/s) is unstable
+    for RK4: the run is flagged, and its max|u| misses the converged value by > 10 %."""
+    d = load_design("designs/paper-qismc.toml")
+    cl = closed_loop(d)
+    with pytest.warns(CoarseStepWarning, match="along the run"):
+        coarse = cl.run(dt=1e-6)
+    fine = cl.run()
+    assert coarse.rho_h > RK4_REAL_LIMIT and fine.rho_h <= AUTO_STABILITY_RATIO
+    assert metrics(coarse).max_abs_u < 0.9 * metrics(fine).max_abs_u
 
 
 def test_ismc_surface_starts_at_zero() -> None:
@@ -113,13 +122,15 @@ def test_casadi_sdot_equals_paper_38_at_random_points() -> None:
 
 
 def test_auto_step_from_the_largest_jacobian_eigenvalue() -> None:
-    d = Design().replace(["simulation.dt=0", "simulation.horizon=0.001"])
+    d = Design().replace(["simulation.dt=0", "simulation.horizon=0.002"])
     cl = closed_loop(d)
     x0 = np.array(d.simulation.x0)
-    rho = cl.spectral_radius(x0, cl.controller.init(x0))
+    rho0 = cl.spectral_radius(x0, cl.controller.init(x0))
     r = cl.run()
-    assert r.dt * rho <= AUTO_STEP_RATIO
-    assert r.dt * rho > AUTO_STEP_RATIO / 10  # not needlessly small
+    assert r.dt * rho0 <= AUTO_STEP_RATIO  # accuracy at x0
+    assert r.rho_h <= AUTO_STABILITY_RATIO  # stability along the run (refined)
+    # The refinement was needed here: the stiff mode is not visible at x0.
+    assert r.dt < cl.auto_step(x0)
 
 
 def test_coarse_step_is_warned() -> None:
