@@ -13,6 +13,10 @@ The data flow is the package layout::
     [6] verify.py      uncertainty bounds and gain conditions (31), (33)-(36), A1-A3 -> verdicts
     [7] codegen.py     C export of the controller step, compiled and checked in the loop
 
+    around it: explore.py (u0 variants, compare), widgets.py (notebook panels),
+    report.py (HTML design review), montecarlo.py (campaigns, local or Dask),
+    reproduce.py (the paper's tables and figures), bench.py (speed ratios), cli.py
+
 Typical use::
 
     import hgdctl

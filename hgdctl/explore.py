@@ -12,24 +12,18 @@ On top of it:
 
 - `Comparison` collects variants or designs side by side (a metrics table, overlaid
   e, u, s and a pole map) and backs ``hgdctl compare``;
-- `report_html` writes the self-contained design review page of ``hgdctl report``;
-- `U0Panel` and `LayerPanel` are the ipywidgets front ends of the notebooks (their
-  callbacks are plain methods, testable without a browser).
+- `hgdctl.report.report_html` writes the self-contained design review page of
+  ``hgdctl report``;
+- `hgdctl.widgets.U0Panel` and `LayerPanel` are the ipywidgets front ends of the notebooks.
 """
 
 from __future__ import annotations
 
 import argparse
-import base64
 import dataclasses
-import datetime
-import html
-import importlib
-import importlib.util
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -39,9 +33,9 @@ from typing import Any
 import numpy as np
 
 from . import plotting
-from .design import Design, load_design, to_toml
+from .design import Design, load_design
 from .errors import HgdctlError
-from .metrics import KEYS, LABELS, UNITS, Metrics, conventions, format_table, metrics
+from .metrics import KEYS, UNITS, Metrics, conventions, format_table, metrics
 from .nominal import NominalDesign, design_nominal, mu_gain
 from .output import atomic_write
 from .simulate import ClosedLoop, SimResult, closed_loop
@@ -362,174 +356,6 @@ def compare(designs: Iterable[Design]) -> Comparison:
     return Comparison(explore(d) for d in designs)
 
 
-# -- HTML -------------------------------------------------------------------------------
-_CSS = """
-body { font-family: sans-serif; font-size: 14px; color: #222; max-width: 1100px; margin: 1.5em auto; padding: 0 1em; }
-h1 { font-size: 1.5em; margin-bottom: 0.2em; }
-h2 { font-size: 1.2em; border-bottom: 1px solid #bbb; margin-top: 1.6em; }
-table { border-collapse: collapse; margin: 0.6em 0; } td, th { border: 1px solid #bbb; padding: 3px 8px; }
-th { background: #eee; } td.num { text-align: right; font-family: monospace; }
-.ok { color: #1a6b1a; font-weight: bold; } .bad { color: #a01010; font-weight: bold; }
-.note { color: #555; font-style: italic; } pre { background: #f4f4f4; padding: 0.6em; overflow-x: auto; }
-img { max-width: 100%; border: 1px solid #ddd; }
-"""
-
-
-def _num(x: float) -> str:
-    return f"{x:.4g}" if isinstance(x, float | int | np.floating) else html.escape(str(x))
-
-
-def metrics_html(rows: Mapping[str, Metrics]) -> str:
-    """Return metrics as an HTML table (conventions above it)."""
-    log = {m.log_period for m in rows.values()}
-    head = "".join(f"<th>{html.escape(LABELS[k])} ({html.escape(UNITS[k])})</th>" for k in KEYS)
-    body = "".join(
-        f"<tr><td>{html.escape(name)}</td>"
-        + "".join(f'<td class="num">{getattr(m, k):.4g}</td>' for k in KEYS)
-        + "</tr>"
-        for name, m in rows.items()
-    )
-    note = html.escape(conventions(log.pop() if len(log) == 1 else None))
-    return f'<p class="note">{note}</p><table><tr><th>design</th>{head}</tr>{body}</table>'
-
-
-def poles_html(nom: NominalDesign, eigenvalues: np.ndarray) -> str:
-    """Return K and the closed-loop eigenvalues (with damping and natural frequency) as HTML."""
-    k = ", ".join(f"{v:.6g}" for v in nom.K.ravel())
-    rows = "".join(
-        f'<tr><td class="num">{z.real:.5g}</td><td class="num">{z.imag:.5g}</td>'
-        f'<td class="num">{-z.real / abs(z):.3g}</td><td class="num">{abs(z):.5g}</td></tr>'
-        for z in eigenvalues
-    )
-    return (
-        f"<p>method <b>{html.escape(nom.method)}</b>; u0 = -K x with K = [{k}]; "
-        f"&beta;0 = {nom.beta0:g} V, &beta;1 = &#8214;K&#8214; = {nom.beta1:.5g} V per unit &#8214;x&#8214;</p>"
-        "<table><tr><th>Re (1/s)</th><th>Im (rad/s)</th><th>damping</th><th>|&lambda;| (rad/s)</th></tr>"
-        f"{rows}</table>"
-    )
-
-
-def _img(fig, alt: str) -> str:
-    data = base64.b64encode(plotting.png_bytes(fig)).decode("ascii")
-    return f'<p><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}"></p>'
-
-
-def available(module: str) -> bool:
-    """Whether an optional stage (``hgdctl.verify``, ``hgdctl.codegen``) is installed."""
-    try:
-        return importlib.util.find_spec(module) is not None
-    except (ImportError, ValueError):
-        return False
-
-
-def summarize(obj: Any) -> dict[str, Any]:
-    """Return the scalar and short fields of a result record (dataclass or object) for display."""
-    if dataclasses.is_dataclass(obj):
-        items = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
-    elif isinstance(obj, Mapping):
-        items = dict(obj)
-    else:
-        items = {k: v for k, v in vars(obj).items() if not k.startswith("_")} if hasattr(obj, "__dict__") else {}
-    out = {}
-    for k, v in items.items():
-        if isinstance(v, bool | int | float | str | Path | np.floating | np.integer):
-            out[k] = v
-        elif isinstance(v, list | tuple) and len(v) <= 12 and all(isinstance(x, str | Path | int | float) for x in v):
-            out[k] = ", ".join(str(x) for x in v)
-        elif dataclasses.is_dataclass(v) or isinstance(v, Mapping):
-            out.update({f"{k}.{kk}": vv for kk, vv in summarize(v).items()})
-    return out
-
-
-def kv_html(items: Mapping[str, Any]) -> str:
-    """Return a two-column HTML table of names and values."""
-    rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{_num(v)}</td></tr>" for k, v in items.items())
-    return f"<table>{rows}</table>"
-
-
-def verification_html(design: Design) -> str:
-    """Return the gain-condition verdicts of ``hgdctl.verify`` as HTML, or a note why there are none."""
-    if not available("hgdctl.verify"):
-        return '<p class="note">Gain verification (hgdctl.verify) is not installed in this build.</p>'
-    verify = importlib.import_module("hgdctl.verify")
-    try:
-        rep = verify.verify(design)
-    except HgdctlError as exc:
-        return f'<p class="note">Not verified: {html.escape(str(exc))}</p>'
-    rows = []
-    for c in rep.conditions:
-        verdict = '<span class="ok">holds</span>' if c.holds else '<span class="bad">violated</span>'
-        mg = "" if getattr(c, "min_gain", None) is None else _num(c.min_gain)
-        rows.append(
-            f"<tr><td>{html.escape(str(c.id))}</td><td>{verdict}</td><td class='num'>{_num(c.margin)}</td>"
-            f"<td class='num'>{mg}</td><td>{html.escape(str(getattr(c, 'method', '')))}</td>"
-            f"<td>{html.escape(str(getattr(c, 'text', '')))}</td></tr>"
-        )
-    overall = "all conditions hold" if rep.all_hold else "at least one condition is violated"
-    return (
-        f"<p><b>{overall}</b> (region {html.escape(str(getattr(rep, 'region', '')))})</p><table><tr><th>id</th>"
-        "<th>verdict</th><th>margin</th><th>min gain</th><th>method</th><th>condition</th></tr>"
-        + "".join(rows)
-        + "</table>"
-    )
-
-
-def export_html(design: Design, ts: float = DEFAULT_EXPORT_TS) -> str:
-    """Return the C export summary and closed-loop C check of ``hgdctl.codegen`` as HTML, or a note."""
-    if not available("hgdctl.codegen"):
-        return '<p class="note">C export (hgdctl.codegen) is not installed in this build.</p>'
-    codegen = importlib.import_module("hgdctl.codegen")
-    sampled = design if design.simulation.ts > 0 else design.replace({"simulation.ts": ts})
-    parts = [f"<p>controller period Ts = {sampled.simulation.ts:g} s</p>"]
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            res = codegen.export(sampled, tmp, real="double")
-            # The files live in a temporary folder: show their names, not the vanished paths.
-            files = {k: Path(v).name if str(v).startswith(tmp) else v for k, v in summarize(res).items()}
-            files.pop("out_dir", None)
-            parts.append("<h3>exported files</h3>" + kv_html(files))
-            sil = codegen.sil_check(sampled)
-            parts.append("<h3>closed-loop C check</h3>" + kv_html(summarize(sil)))
-    except HgdctlError as exc:
-        parts.append(f'<p class="note">Not exported: {html.escape(str(exc))}</p>')
-    return "".join(parts)
-
-
-def report_html(design: Design, verify: bool = True, export: bool = True, export_ts: float = DEFAULT_EXPORT_TS) -> str:
-    """Return the design review page: design, nominal poles, metrics, figures, verdicts, export.
-
-    The page is self-contained: figures are embedded as base64 PNG, no external resource.
-    """
-    ex = explore(design)
-    title = f"hgdctl design report: {design.name}"
-    m = ex.metrics
-    sections = [
-        f"<h1>{html.escape(title)}</h1>",
-        f"<p>{html.escape(design.description)}</p>" if design.description else "",
-        f'<p class="note">source {html.escape(design.source)}; design digest {design.digest()[:16]}; '
-        f"written {datetime.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}</p>",
-        "<h2>Metrics</h2>",
-        f"<p>run status <b>{html.escape(ex.result.status)}</b>, RK4 step dt = {ex.result.dt:.3g} s, controller "
-        f"period ts = {ex.result.ts:g} s, horizon {design.simulation.horizon:g} s</p>",
-        metrics_html({design.name: m}),
-        "<h2>Closed-loop run</h2>",
-        _img(plotting.overlay_figure({design.name: ex.result}, ("e", "u", "s")), "e, u and s against time"),
-        "<h2>Nominal law u0 and closed-loop eigenvalues</h2>",
-        poles_html(ex.nominal, ex.eigenvalues),
-        _img(plotting.pole_figure({design.name: ex.eigenvalues}), "pole map"),
-        "<h2>Gain verification</h2>",
-        verification_html(design) if verify else '<p class="note">skipped (--no-verify)</p>',
-        "<h2>C export</h2>",
-        export_html(design, export_ts) if export else '<p class="note">skipped (--no-export)</p>',
-        "<h2>Design (resolved)</h2>",
-        f"<pre>{html.escape(to_toml(design))}</pre>",
-    ]
-    return (
-        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
-        f"<style>{_CSS}</style></head><body>\n" + "\n".join(s for s in sections if s) + "\n</body></html>\n"
-    )
-
-
 # -- command line -----------------------------------------------------------------------
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``compare`` and ``report``."""
@@ -586,173 +412,11 @@ def run_report(args: argparse.Namespace) -> int:
         raise HgdctlError(f"-o {out}: the report is HTML; name the file FILE.html")
     if not (args.export_ts > 0 and math.isfinite(args.export_ts)):
         raise HgdctlError(f"--export-ts {args.export_ts:g}: must be a positive controller period (s), e.g. 1e-5")
+    from .report import report_html  # the report imports this module
+
     design = load_design(args.design, args.overrides)
     atomic_write(
         out, report_html(design, verify=not args.no_verify, export=not args.no_export, export_ts=args.export_ts)
     )
     print(f"wrote {out}")
     return 0
-
-
-# -- widgets (notebooks) ----------------------------------------------------------------
-def _widgets():
-    try:
-        import ipywidgets
-    except ModuleNotFoundError:  # pragma: no cover - optional dependency
-        raise HgdctlError("the interactive panels need ipywidgets: pip install 'hgdctl[notebooks]'") from None
-    return ipywidgets
-
-
-#: Pole layout of the place sliders when the base eigenvalues are not one pair and two reals (1/s).
-DEFAULT_POLES = (complex(-150.0, 5000.0), -2400.0, -60.0)
-
-
-def _pole_layout(eig: np.ndarray) -> tuple[complex, float, float]:
-    pairs = [z for z in eig if z.imag > 0]
-    reals = sorted((z.real for z in eig if z.imag == 0), reverse=True)
-    if len(pairs) == 1 and len(reals) == 2:
-        return pairs[0], reals[1], reals[0]
-    return DEFAULT_POLES  # type: ignore[return-value]
-
-
-class U0Panel:
-    """Sliders for u0 (poles, LQR weights, mu rate), live e, u, pole map and metrics, and a compare button.
-
-    Every slider change calls `update`, which evaluates the variant with the `Explorer`
-    and redraws; `add_current` puts the last variant into `comparison`. ``panel.widget``
-    is the box to display.
-    """
-
-    def __init__(self, explorer: Explorer) -> None:
-        w = _widgets()
-        self.explorer = explorer
-        self.comparison = Comparison()
-        self.last: Exploration | None = None
-        base = explorer.base.nominal
-        pair, fast, slow = _pole_layout(explorer.loop.nominal.poles)
-        opts = {"continuous_update": False, "style": {"description_width": "11em"}, "layout": {"width": "32em"}}
-        self.method = w.ToggleButtons(options=["mu", "place", "lqr"], value=base.method, description="u0 method")
-        self.sliders = {
-            "k": w.FloatLogSlider(value=base.k, base=10, min=-1, max=3, description="mu rate k (1/s)", **opts),
-            "pair_re": w.FloatSlider(value=pair.real, min=-3000.0, max=-1.0, description="pair Re (1/s)", **opts),
-            "pair_im": w.FloatSlider(value=pair.imag, min=0.0, max=10000.0, description="pair Im (rad/s)", **opts),
-            "fast": w.FloatSlider(value=fast, min=-10000.0, max=-1.0, description="real pole 1 (1/s)", **opts),
-            "slow": w.FloatSlider(value=slow, min=-1000.0, max=-0.5, description="real pole 2 (1/s)", **opts),
-            "R": w.FloatLogSlider(value=base.R, base=10, min=-10, max=2, description="LQR R (1/V²)", **opts),
-        }
-        for i, (name, q) in enumerate(zip(("q_m", "dq_m", "q_l", "dq_l"), base.Q, strict=True)):
-            self.sliders[f"Q{i}"] = w.FloatLogSlider(
-                value=q, base=10, min=-4, max=12, description=f"LQR Q {name}", **opts
-            )
-        self.button = w.Button(description="add to comparison", icon="plus")
-        self.plot = w.Image(format="png")
-        self.poles = w.Image(format="png")
-        self.table = w.HTML()
-        self.compared = w.HTML()
-        self.status = w.HTML()
-        self.method.observe(self._changed, names="value")
-        for s in self.sliders.values():
-            s.observe(self._changed, names="value")
-        self.button.on_click(lambda _: self.add_current())
-        self.widget = w.VBox(
-            [
-                self.method,
-                w.HBox([w.VBox(list(self.sliders.values())), self.poles]),
-                self.status,
-                self.table,
-                self.plot,
-                self.button,
-                self.compared,
-            ]
-        )
-        self.update()
-
-    def nominal_overrides(self) -> dict[str, Any]:
-        """Return the nominal overrides that the widgets currently describe."""
-        v = {k: s.value for k, s in self.sliders.items()}
-        if self.method.value == "mu":
-            return mu_variant(v["k"])
-        if self.method.value == "place":
-            pair = complex(v["pair_re"], v["pair_im"])
-            return place_variant([pair, pair.conjugate(), v["fast"], v["slow"]])
-        return lqr_variant([v[f"Q{i}"] for i in range(4)], v["R"])
-
-    def _changed(self, _change: dict) -> None:
-        self.update()
-
-    def update(self) -> Exploration | None:
-        """Evaluate the current variant and redraw; on a bad variant show the message, keep the last plots."""
-        try:
-            ex = self.explorer.evaluate(self.nominal_overrides())
-        except HgdctlError as exc:
-            self.status.value = f"<b style='color:#a01010'>{html.escape(str(exc))}</b>"
-            return None
-        self.last = ex
-        self.status.value = (
-            f"{html.escape(ex.label)}: {ex.result.status}, evaluated in {ex.elapsed * 1e3:.0f} ms; "
-            "eigenvalues " + ", ".join(_fmt_complex(z) for z in ex.eigenvalues) + " (1/s)"
-        )
-        self.table.value = metrics_html({ex.label: ex.metrics})
-        self.plot.value = plotting.png_bytes(plotting.overlay_figure({ex.label: ex.result}, ("e", "u")))
-        poles = {k: v.eigenvalues for k, v in self.comparison.items.items()} | {"current": ex.eigenvalues}
-        self.poles.value = plotting.png_bytes(plotting.pole_figure(poles))
-        return ex
-
-    def add_current(self) -> str | None:
-        """Add the last evaluated variant to the comparison; return its label."""
-        if self.last is None:
-            return None
-        label = self.comparison.add(self.last)
-        self.compared.value = metrics_html(self.comparison.metrics)
-        return label
-
-
-class LayerPanel:
-    """SMC, ISMC and QISMC on the same u0: epsilon and gains on sliders, overlays, metrics, verdicts.
-
-    The gain-condition verdicts of the QISMC row come from ``hgdctl.verify`` when it is installed.
-    """
-
-    KINDS = ("smc", "ismc", "qismc")
-
-    def __init__(self, explorer: Explorer, verify: bool = True) -> None:
-        w = _widgets()
-        self.explorer = explorer
-        self.verify = verify and available("hgdctl.verify")
-        c = explorer.base.controller
-        opts = {"continuous_update": False, "style": {"description_width": "11em"}, "layout": {"width": "32em"}}
-        self.sliders = {
-            "epsilon": w.FloatLogSlider(value=c.epsilon, base=10, min=-3, max=2, description="ε (units of s)", **opts),
-            "lambda0": w.FloatLogSlider(value=c.lambda0, base=10, min=-1, max=4, description="QISMC λ0 (1/s)", **opts),
-            "eta0": w.FloatLogSlider(value=c.eta0, base=10, min=-2, max=3, description="QISMC η0", **opts),
-            "eta1": w.FloatSlider(value=c.eta1, min=0.0, max=20.0, description="QISMC η1", **opts),
-            "ismc_rho": w.FloatLogSlider(value=c.ismc_rho, base=10, min=-2, max=3, description="ISMC ρ (V)", **opts),
-            "smc_k": w.FloatLogSlider(value=c.smc_k, base=10, min=-1, max=3, description="SMC k (1/s)", **opts),
-            "smc_eta": w.FloatLogSlider(value=c.smc_eta, base=10, min=-2, max=3, description="SMC η", **opts),
-        }
-        self.plot = w.Image(format="png")
-        self.table = w.HTML()
-        self.verdicts = w.HTML()
-        for s in self.sliders.values():
-            s.observe(lambda _c: self.update(), names="value")
-        self.widget = w.VBox([w.VBox(list(self.sliders.values())), self.table, self.plot, self.verdicts])
-        self.comparison = Comparison()
-        self.update()
-
-    def gains(self) -> dict[str, float]:
-        """Return the sliding-layer gains that the sliders currently describe."""
-        return {k: float(s.value) for k, s in self.sliders.items()}
-
-    def update(self) -> Comparison:
-        """Evaluate the three layers with the current gains and redraw."""
-        g = self.gains()
-        self.comparison = Comparison(self.explorer.evaluate(controller={**g, "kind": k}, label=k) for k in self.KINDS)
-        self.table.value = metrics_html(self.comparison.metrics)
-        self.plot.value = plotting.png_bytes(self.comparison.figure(("e", "u", "s")))
-        if self.verify:
-            self.verdicts.value = verification_html(self.comparison.items["qismc"].design)
-        else:
-            self.verdicts.value = (
-                '<p class="note">Gain verification (hgdctl.verify) is not installed in this build.</p>'
-            )
-        return self.comparison

@@ -19,7 +19,8 @@ from pathlib import Path
 from IPython.display import HTML, Image, Markdown, display
 
 from hgdctl import plotting
-from hgdctl.explore import Comparison, Explorer, U0Panel, lqr_variant, mu_variant, notebook_design, place_variant
+from hgdctl.explore import Comparison, Explorer, lqr_variant, mu_variant, notebook_design, place_variant
+from hgdctl.widgets import U0Panel
 
 ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
 design = notebook_design(ROOT / "designs" / "paper-qismc.toml", ["simulation.ts=1e-5"])

@@ -14,7 +14,9 @@ from pathlib import Path
 from IPython.display import HTML, Image, Markdown, display
 
 from hgdctl import plotting
-from hgdctl.explore import Explorer, LayerPanel, available, notebook_design
+from hgdctl.explore import Explorer, notebook_design
+from hgdctl.report import available
+from hgdctl.widgets import LayerPanel
 
 ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
 design = notebook_design(ROOT / "designs" / "paper-qismc.toml")

@@ -15,7 +15,8 @@ from pathlib import Path
 from IPython.display import HTML, Image, Markdown, display
 
 from hgdctl import plotting
-from hgdctl.explore import available, explore, kv_html, metrics_html, notebook_design, summarize
+from hgdctl.explore import explore, notebook_design
+from hgdctl.report import available, kv_html, metrics_html, summarize
 
 ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
 design = notebook_design(ROOT / "designs" / "paper-qismc.toml", ["simulation.ts=1e-5"])

@@ -25,18 +25,10 @@ from hgdctl import plotting
 from hgdctl.cli import main
 from hgdctl.design import DesignError, load_design
 from hgdctl.errors import HgdctlError
-from hgdctl.explore import (
-    Comparison,
-    Explorer,
-    LayerPanel,
-    U0Panel,
-    explore,
-    lqr_variant,
-    mu_variant,
-    place_variant,
-)
+from hgdctl.explore import Comparison, Explorer, explore, lqr_variant, mu_variant, place_variant
 from hgdctl.metrics import KEYS, regulation_metrics
 from hgdctl.simulate import simulate
+from hgdctl.widgets import LayerPanel, U0Panel
 
 DESIGNS = Path(__file__).resolve().parent.parent / "designs"
 
