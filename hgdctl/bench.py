@@ -155,7 +155,7 @@ def bench_sim(args: argparse.Namespace) -> int:
         lambda: hw.hw_run(w0.ctypes.data_as(_DBL), prm.ctypes.data_as(_DBL), n, dt, out.ctypes.data_as(_DBL)),
         args.repeat,
     )
-    # The QISMC loop is chaotic after about 1 ms (SPEC 6): compare the trajectories before that.
+    # The QISMC loop is chaotic after about 1 ms (README, Simulation): compare the trajectories before that.
     k_cmp = int(np.searchsorted(r.time, CHECK_TIME))
     hw.hw_run(
         w0.ctypes.data_as(_DBL), prm.ctypes.data_as(_DBL), round(r.time[k_cmp] / dt), dt, out.ctypes.data_as(_DBL)

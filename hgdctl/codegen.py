@@ -39,12 +39,12 @@ from .errors import HgdctlError
 from .metrics import KEYS, Metrics, metrics
 from .simulate import ClosedLoop, SimResult, _flatten, closed_loop
 
-#: Flags every exported file must compile with (the issue's contract).
+#: Flags every exported file must compile with (the firmware contract: strict C99, no warnings).
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
 REALS = ("double", "float")
 INTEGRATIONS = ("exact", "euler")
 
-#: Double export: max relative difference on u and x over the closed-loop run (SPEC 8).
+#: Double export: max relative difference on u and x over the closed-loop run.
 SIL_TOL_DOUBLE = 1e-9
 #: Float export, closed loop: max relative difference on u and x (measured, see the README).
 SIL_TOL_FLOAT = 5e-2
@@ -53,7 +53,7 @@ METRIC_RTOL_FLOAT = 1e-3
 #: ... or, for the error and time metrics, |a - b| <= this times |e(0)| (error metrics) or the
 #: horizon (settling time): the float resolution of a regulated error near 0.
 METRIC_FLOOR_FLOAT = 1e-5
-#: The float check runs on the smooth scenario: the nonlinear plant is chaotically sensitive (SPEC 6).
+#: The float check runs on the smooth scenario: the nonlinear plant is chaotically sensitive (README, Simulation).
 SMOOTH = {"plant.friction": False, "plant.backlash": "none"}
 #: C step vs the symbolic (double) function at random states, relative to each output's range.
 RANDOM_TOL_DOUBLE = 1e-12
@@ -311,7 +311,7 @@ def export(
     ts : float, optional
         Sampling period (s); default ``simulation.ts`` (must then be > 0).
     integration : {"exact", "euler"}, optional
-        Surface-integral update (SPEC 8.1); default ``controller.integration``.
+        Surface-integral update (README, Simulation); default ``controller.integration``.
     """
     if real not in REALS:
         raise HgdctlError(f"--real {real!r}: use double or float")

@@ -5,7 +5,7 @@ A `Controller` exposes the firmware shape ``init(x0) -> z0`` and
 law ``law(x, z) -> (u, u0, u1, s)`` with ``derivative(x, z) -> dz/dt``. The same
 symbolic expressions drive the simulator, the gain verifier and the C exporter.
 
-Laws (SPEC 4), with phi the switching function:
+Laws, with phi the switching function:
 
 - ``none``:  u = u0 = -K x;
 - ``smc``:   u = (CB)^-1 (-CAx - k s - eta phi(s)), s = C x;

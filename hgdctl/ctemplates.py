@@ -9,7 +9,7 @@ from __future__ import annotations
 #: Fields of ``<name>_state``, in order: (field, C type with $real, comment). The ctypes
 #: mirror used by the checks is built from the same list.
 STATE_FIELDS = (
-    ("z", "${name}_real", "surface integral state (SPEC 8.1)"),
+    ("z", "${name}_real", "surface integral state"),
     ("s", "${name}_real", "sliding variable s of the last successful step"),
     ("u0", "${name}_real", "nominal part u0 of the last successful step (V)"),
     ("u1", "${name}_real", "sliding-mode part u1 of the last successful step (V)"),
@@ -249,7 +249,7 @@ BENCH = r"""#define _POSIX_C_SOURCE 199309L
 
 #include "${name}.h"
 
-/* Hand-written QISMC, SPEC 4 and 8.1 (exact nominal prediction), for the timing reference only. */
+/* Hand-written QISMC law with the exact nominal prediction, for the timing reference only. */
 static const double K[4] = {$K};
 static const double Bv[4] = {$B};
 static const double Ad[16] = {$Ad};

@@ -39,7 +39,7 @@ class DesignError(HgdctlError, ValueError):
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """The nonlinear harmonic gear drive plant (SPEC section 2)."""
+    """The nonlinear harmonic gear drive plant."""
 
     coefficients: str = "paper"
     """Coefficient set of (13): ``paper`` (printed in (51)), ``physical`` (Table 1) or
@@ -81,7 +81,7 @@ class PlantSpec:
 
 @dataclass(frozen=True)
 class NominalSpec:
-    """The nominal law u0 = -K x on the linear nominal (A, B) (SPEC section 3)."""
+    """The nominal law u0 = -K x on the linear nominal (A, B)."""
 
     method: str = "mu"
     """``mu`` (the paper's mu = C x law), ``place`` or ``lqr``."""
@@ -102,7 +102,7 @@ class NominalSpec:
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """The sliding-mode layer (SPEC section 4)."""
+    """The sliding-mode layer."""
 
     kind: str = "qismc"
     """``none`` (u = u0), ``smc``, ``ismc`` or ``qismc``."""
@@ -125,7 +125,7 @@ class ControllerSpec:
     epsilon: float = 1.0
     """Boundary-layer width of ``sat``/``tanh`` (units of s)."""
     integration: str = "exact"
-    """Sampled-data surface integral: ``exact`` nominal prediction or ``euler`` (SPEC 8.1)."""
+    """Sampled-data surface integral: ``exact`` nominal prediction or ``euler`` (README, Simulation)."""
     smc_k: float = 5.0
     """SMC reaching rate k in u = (CB)^-1 (-CAx - k s - eta phi(s)) (1/s)."""
     smc_eta: float = 4.0
@@ -136,7 +136,7 @@ class ControllerSpec:
 
 @dataclass(frozen=True)
 class SimulationSpec:
-    """The closed-loop run (SPEC section 6)."""
+    """The closed-loop run."""
 
     x0: tuple[float, ...] = (0.0, 0.0, 0.05, 0.0)
     """Initial state [q_m, dq_m, q_l, dq_l] (rad, rad/s)."""
@@ -152,7 +152,7 @@ class SimulationSpec:
 
 @dataclass(frozen=True)
 class VerifySpec:
-    """The region and the approach rates of the gain verification (SPEC section 5)."""
+    """The region and the approach rates of the gain verification."""
 
     radius: float = 0.0
     """Region ||x|| <= radius; 0 takes the largest ||x|| of the simulated run."""

@@ -12,7 +12,7 @@ Two controller timings:
   surface integral z is a state of the ODE;
 - sampled-data (``ts > 0``, as firmware runs it): u is computed from x_k once per
   period and held (zero-order hold); z is advanced by the controller's own update
-  (exact nominal prediction or Euler, SPEC 8.1); the plant is integrated in between.
+  (exact nominal prediction or Euler); the plant is integrated in between.
 
 Two quadrature states integrate u^2 and e^2, giving the sampling-independent
 int u^2 dt and int e^2 dt.

@@ -7,7 +7,7 @@ Every surface keeps one scalar integral state z:
   s = G [x - x0 - int (A x + B u0) dt] and s(0) = 0;
 - QISMC (18): s = 1/2 x'x - z, z(0) = 1/2 x0'x0, dz/dt = x'(A x + B u) - b(x) u1.
 
-Sampled-data controllers advance z once per period Ts (SPEC 8.1): ``exact`` uses the
+Sampled-data controllers advance z once per period Ts: ``exact`` uses the
 ZOH prediction xh = Ad x + Bd u of the nominal model, ``euler`` forward Euler.
 """
 
@@ -53,7 +53,7 @@ def qismc_zdot(x: ca.SX, u: ca.SX, b: ca.SX, u1: ca.SX, m: SurfaceModel) -> ca.S
 
 
 def qismc_znext(x: ca.SX, z: ca.SX, u: ca.SX, b: ca.SX, u1: ca.SX, m: SurfaceModel, integration: str) -> ca.SX:
-    """z after one sample (SPEC 8.1)."""
+    """z after one sample (README, Simulation)."""
     if integration == "exact":
         xh = m.Ad @ x + m.Bd * u
         return z + 0.5 * (ca.dot(xh, xh) - ca.dot(x, x)) - m.ts * b * u1

@@ -341,7 +341,7 @@ def test_report_is_self_contained_and_renders_in_chromium(tmp_path: Path, capsys
         assert f"<h2>{heading}" in text
     assert "http://" not in text and "https://" not in text and "<link" not in text
     assert text.count('src="data:image/png;base64,') == 2
-    assert "-2368" in text  # the mu law's fast real pole (SPEC 3: -143 +- 5072j, -2368, -5)
+    assert "-2368" in text  # the mu law's fast real pole (the paper: -143 +- 5072j, -2368, -5)
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         pytest.skip("Chromium is not installed (Debian: apt-get install -y chromium); the HTML checks above passed")

@@ -91,7 +91,7 @@ def test_qismc_keeps_s_at_zero_on_the_linear_nominal_plant() -> None:
 
 
 def test_sampled_exact_prediction_keeps_s_small_and_euler_drifts() -> None:
-    """SPEC 8.1: on the nominal plant at Ts = 1e-5 the exact update keeps s ~ 0, Euler does not."""
+    """On the nominal plant at Ts = 1e-5 the exact update keeps s ~ 0, Euler does not."""
     base = [*LINEAR, "simulation.ts=1e-5"]
     exact = closed_loop(Design().replace(base)).run()
     euler = closed_loop(Design().replace([*base, 'controller.integration="euler"'])).run()
