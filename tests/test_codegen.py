@@ -201,3 +201,19 @@ def test_bench_hand_written_agrees(capsys) -> None:
     figures = dict(re.findall(r"^(.+?)\s{2,}(\S+)$", out, flags=re.M))
     assert float(figures["hand vs generated rel diff"]) <= HAND_VS_GENERATED_RTOL
     assert float(figures["generated C step (ns)"]) > 0 and float(figures["C step via ctypes (ns)"]) > 0
+
+
+@pytest.mark.parametrize("cc", ["gcc", "clang"])
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_every_design_compiles_strictly_with_gcc_and_clang(tmp_path: Path, cc: str, real: str) -> None:
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} is not installed (Debian: apt-get install {cc})")
+    for name in ALL:
+        out = tmp_path / f"{name}-{real}"
+        res = codegen.export(_design(name), out, real=real)
+        for key in ("source", "main"):
+            obj = out / f"{key}.o"
+            proc = subprocess.run(
+                [cc, *codegen.STRICT_FLAGS, "-c", str(res.files[key]), "-o", str(obj)], capture_output=True, text=True
+            )
+            assert proc.returncode == 0 and proc.stderr == "", (cc, name, real, key, proc.stderr)
