@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from .design import load_design
 from .metrics import KEYS, conventions, format_table, metrics
-from .output import atomic_write
+from .output import atomic_write, json_text
 from .simulate import simulate
 
 
@@ -56,7 +55,7 @@ def run_simulate(args: argparse.Namespace) -> int:
             design=design.name,
             dt=result.dt,
         )
-        atomic_write(args.json, json.dumps(payload, indent=2))
+        atomic_write(args.json, json_text(payload))
     if args.plot:
         from .plotting import plot_run
 

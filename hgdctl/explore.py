@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import os
 import time
@@ -37,7 +36,7 @@ from .design import Design, load_design
 from .errors import HgdctlError
 from .metrics import KEYS, UNITS, Metrics, conventions, format_table, metrics
 from .nominal import NominalDesign, design_nominal, mu_gain
-from .output import atomic_write
+from .output import atomic_write, json_text
 from .simulate import ClosedLoop, SimResult, closed_loop
 
 #: Controller keys compiled into the loop's structure (a change builds another loop, once).
@@ -344,7 +343,7 @@ class Comparison:
         runs = {k: v.result for k, v in self.items.items()}
         written = [out / "compare.md", out / "compare.json"]
         atomic_write(written[0], self.table() + "\n")
-        atomic_write(written[1], json.dumps(self.to_json(), indent=2))
+        atomic_write(written[1], json_text(self.to_json()))
         for sig in ("e", "u", "s"):
             written.append(plotting.plot_overlay(runs, out / f"{sig}.png", (sig,), None, figs))
         written.append(plotting.plot_poles({k: v.eigenvalues for k, v in self.items.items()}, out / "poles.png"))

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import json
 import math
 import multiprocessing
 import os
@@ -43,7 +42,7 @@ import numpy as np
 from .design import Design, from_dict, load_design
 from .errors import HgdctlError
 from .metrics import KEYS, UNITS, conventions, metrics
-from .output import atomic_write
+from .output import atomic_write, json_text
 
 #: Name of the campaign database inside the output folder.
 DATABASE = "campaign.sqlite"
@@ -283,16 +282,6 @@ def summarize(rows: list[dict[str, Any]], design: Design) -> dict[str, Any]:
     }
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
-    return v
-
-
 def summary_markdown(summary: dict[str, Any], seed: int) -> str:
     """Return the summary as Markdown."""
     s = summary
@@ -374,7 +363,7 @@ def export(out: Path, design: Design, seed: int) -> dict[str, Any]:
     atomic_write(out / "runs.csv", text.getvalue())
     summary = summarize(rows, design)
     summary["seed"] = seed
-    atomic_write(out / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
+    atomic_write(out / "summary.json", json_text(summary))
     atomic_write(out / "summary.md", summary_markdown(summary, seed))
     atomic_write(out / "histograms.png", _histograms(rows, design))
     return summary

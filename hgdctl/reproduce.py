@@ -7,7 +7,6 @@ Markdown and JSON with the figures (PNG) and the notes that explain every differ
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -17,7 +16,7 @@ import numpy as np
 
 from .design import Design, load_design
 from .metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, metrics
-from .output import atomic_write
+from .output import atomic_write, json_text
 from .simulate import SimResult, simulate
 
 KINDS = ("qismc", "ismc", "smc")
@@ -96,10 +95,6 @@ def _table4(det: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def _json_metrics(m: Metrics) -> dict:
-    return {k: (None if math.isinf(v) else v) for k, v in m.as_dict().items()}
-
-
 def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None] = print) -> dict:
     """Run the six closed loops, write tables, figures and notes to ``out``; return the data."""
     results: dict[bool, dict[str, SimResult]] = {False: {}, True: {}}
@@ -136,9 +131,9 @@ def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None
     echo(md)
     data = {
         "conventions": conventions(log_period),
-        "table2": {k: _json_metrics(m) for k, m in scored[False].items()},
-        "table3": {k: _json_metrics(m) for k, m in scored[True].items()},
-        "table4": {k: {kk: (v if math.isfinite(v) else None) for kk, v in d.items()} for k, d in det.items()},
+        "table2": {k: m.as_dict() for k, m in scored[False].items()},
+        "table3": {k: m.as_dict() for k, m in scored[True].items()},
+        "table4": det,
         "paper": {
             "table2": {k: dict(zip(TABLE_KEYS, v, strict=True)) for k, v in PAPER_TABLES[False].items()},
             "table3": {k: dict(zip(TABLE_KEYS, v, strict=True)) for k, v in PAPER_TABLES[True].items()},
@@ -147,7 +142,7 @@ def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None
     }
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "tables.md", md)
-    atomic_write(out / "tables.json", json.dumps(data, indent=2))
+    atomic_write(out / "tables.json", json_text(data))
     atomic_write(out / "NOTES.md", notes_text())
     figures = write_figures(results, out)
     echo(f"wrote {out / 'tables.md'}, {out / 'tables.json'}, {out / 'NOTES.md'} and {len(figures)} figures")

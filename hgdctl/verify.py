@@ -22,7 +22,6 @@ function of r whose maximum over [0, R] is found exactly from its critical point
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -33,7 +32,7 @@ import numpy as np
 
 from .design import Design, DesignError, load_design, to_toml
 from .errors import HgdctlError
-from .output import atomic_write
+from .output import atomic_write, json_text
 from .plant import spring_torque
 
 #: Default safety factor of `suggest`: every suggested gain is this times its smallest admissible value.
@@ -693,7 +692,7 @@ def run_verify(args: argparse.Namespace) -> int:
     print(format_report(rep))
     suggested = suggest(design, args.safety, rep) if args.suggest else None
     if args.json:
-        atomic_write(args.json, json.dumps(rep.to_dict(), indent=2))
+        atomic_write(args.json, json_text(rep.to_dict()))
     if suggested is not None:
         atomic_write(args.suggest, to_toml(suggested))
         c = suggested.controller
