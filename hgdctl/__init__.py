@@ -14,7 +14,8 @@ The data flow is the package layout::
     [7] codegen.py     C export of the controller step, compiled and checked in the loop
 
     around it: explore.py (u0 variants, compare), widgets.py (notebook panels),
-    report.py (HTML design review), montecarlo.py (campaigns, local or Dask),
+    report.py (HTML design review), montecarlo.py (campaigns, local or Dask) with
+    mcstore.py (their database, statistics and files),
     reproduce.py (the paper's tables and figures), bench.py (speed ratios), cli.py
 
 Typical use::

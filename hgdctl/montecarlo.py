@@ -9,21 +9,15 @@ Reproducibility: run ``i`` of a campaign with seed ``S`` draws from
 ``numpy.random.SeedSequence(S, spawn_key=(i,))`` alone, so the results do not depend on
 the backend, the number of workers or the batching.
 
-Storage: ``campaign.sqlite`` in the output folder receives every finished run in its own
-transaction (a batch of runs at most), so Ctrl-C or a crash loses no finished run, and
-``resume=True`` computes only the missing indices. When every run is present the folder
-gets ``runs.csv``, ``summary.json``, ``summary.md`` and ``histograms.png``.
-
-Statistics are empirical quantiles by the inverted CDF (every p5 / p50 / p95 is the value
-of an actual run; an infinite settling time, "never settles", stays infinite), over the
-runs that did not diverge.
+Storage (`hgdctl.mcstore`): ``campaign.sqlite`` in the output folder receives every
+finished run in its own transaction (a batch of runs at most), so Ctrl-C or a crash loses
+no finished run, and ``resume=True`` computes only the missing indices. When every run is
+present the folder gets ``runs.csv``, ``summary.json``, ``summary.md`` and ``histograms.png``.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import math
 import multiprocessing
 import os
@@ -41,31 +35,27 @@ import numpy as np
 
 from .design import Design, from_dict, load_design
 from .errors import HgdctlError
-from .metrics import KEYS, UNITS, conventions, metrics
-from .output import atomic_write, json_text
+from .mcstore import (
+    DATABASE,
+    DRAWN,
+    ROW_COLUMNS,
+    X0_COLUMNS,
+    CampaignError,
+    _connect,
+    _create,
+    _identity,
+    export,
+    finished,
+    read_runs,
+    store,
+)
+from .metrics import KEYS, UNITS, metrics
+from .output import atomic_write
 
-#: Name of the campaign database inside the output folder.
-DATABASE = "campaign.sqlite"
-#: Drawn quantities of a run (besides x0), in storage order.
-DRAWN = ("uncertainty_scale", "uncertainty_b_scale", "friction_scale", "backlash_width", "dphi_amplitude")
-#: Initial-state columns.
-X0_COLUMNS = ("x0_q_m", "x0_dq_m", "x0_q_l", "x0_dq_l")
-#: Per-row Delta A multipliers (1 unless ``montecarlo.row_scale`` is given).
-ROW_COLUMNS = ("row_scale_1", "row_scale_2", "row_scale_3", "row_scale_4")
-#: Every column of a run, in the order of ``runs.csv``.
-COLUMNS = ("index", *DRAWN, *X0_COLUMNS, *ROW_COLUMNS, "status", "rho_h", *KEYS)
-#: Quantiles reported in the summary (percent).
-QUANTILES = (5, 50, 95)
-#: Number of worst runs listed in the summary.
-WORST = 5
 #: Default seconds allowed to reach a Dask scheduler.
 SCHEDULER_TIMEOUT = 10.0
 #: A Dask task should hold about this many seconds of runs (amortises scheduling).
 TASK_SECONDS = 0.5
-
-
-class CampaignError(HgdctlError):
-    """A campaign cannot start or continue (bad N, folder conflict, unreachable scheduler)."""
 
 
 # -- drawing -------------------------------------------------------------------------------------
@@ -163,210 +153,6 @@ def run_batch(data: dict, source: str, digest: str, seed: int, indices: list[int
     """Run the campaign's runs ``indices`` (a task of either backend); return their rows."""
     design, cl = _loop(data, source, digest)
     return [run_sample(design, cl, draw(design, seed, i)) for i in indices]
-
-
-# -- storage ---------------------------------------------------------------------------------------
-def _connect(path: Path) -> sqlite3.Connection:
-    db = sqlite3.connect(path, timeout=30.0, isolation_level=None)
-    db.execute("PRAGMA journal_mode=WAL")
-    db.execute("PRAGMA synchronous=NORMAL")
-    return db
-
-
-def _create(db: sqlite3.Connection, identity: dict[str, str]) -> None:
-    cols = ", ".join(
-        f'"{c}" ' + ("INTEGER PRIMARY KEY" if c == "index" else "TEXT" if c == "status" else "REAL") for c in COLUMNS
-    )
-    db.execute("BEGIN")
-    db.execute("CREATE TABLE campaign (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-    db.execute(f"CREATE TABLE runs ({cols})")
-    db.executemany("INSERT INTO campaign VALUES (?, ?)", sorted(identity.items()))
-    db.execute("COMMIT")
-
-
-def _identity(db: sqlite3.Connection) -> dict[str, str]:
-    return dict(db.execute("SELECT key, value FROM campaign").fetchall())
-
-
-def store(db: sqlite3.Connection, rows: list[dict[str, Any]]) -> None:
-    """Insert finished runs in one transaction; a run already present is kept (runs are deterministic)."""
-    marks = ", ".join("?" * len(COLUMNS))
-    names = ", ".join(f'"{c}"' for c in COLUMNS)
-    db.execute("BEGIN IMMEDIATE")
-    try:
-        db.executemany(
-            f"INSERT OR IGNORE INTO runs ({names}) VALUES ({marks})", [tuple(r[c] for c in COLUMNS) for r in rows]
-        )
-        db.execute("COMMIT")
-    except BaseException:
-        db.execute("ROLLBACK")
-        raise
-
-
-def finished(db: sqlite3.Connection) -> set[int]:
-    """Indices of the runs already stored."""
-    return {i for (i,) in db.execute('SELECT "index" FROM runs')}
-
-
-def read_runs(out: str | Path) -> list[dict[str, Any]]:
-    """Return every stored run of the campaign in ``out``, by index (NaN for missing metrics)."""
-    path = Path(out) / DATABASE
-    if not path.exists():
-        raise CampaignError(f"{out}: holds no campaign ({DATABASE} missing)")
-    db = _connect(path)
-    try:
-        names = ", ".join(f'"{c}"' for c in COLUMNS)
-        rows = db.execute(f'SELECT {names} FROM runs ORDER BY "index"').fetchall()
-    finally:
-        db.close()
-    return [{c: (math.nan if v is None else v) for c, v in zip(COLUMNS, r, strict=True)} for r in rows]
-
-
-# -- summary ---------------------------------------------------------------------------------------
-def _quantile(values: np.ndarray, q: float) -> float:
-    return float(np.percentile(values, q, method="inverted_cdf")) if values.size else math.nan
-
-
-def summarize(rows: list[dict[str, Any]], design: Design) -> dict[str, Any]:
-    """Return the campaign summary: quantiles, limit violations and worst runs."""
-    mc = design.montecarlo
-    ok = [r for r in rows if r["status"] == "ok"]
-    stats = {}
-    for key in KEYS:
-        v = np.array([r[key] for r in ok], dtype=float)
-        entry = {f"p{q}": _quantile(v, q) for q in QUANTILES}
-        entry["max"] = float(v.max()) if v.size else math.nan
-        entry["max_run"] = int(ok[int(np.argmax(v))]["index"]) if v.size else None
-        stats[key] = entry
-
-    def violations(r: dict[str, Any]) -> list[str]:
-        if r["status"] != "ok":
-            return ["diverged"]
-        out = []
-        if r["max_abs_u"] > mc.max_abs_u:
-            out.append("max_abs_u")
-        if r["settling_time"] > mc.max_settling_time:
-            out.append("settling_time")
-        return out
-
-    n = len(rows)
-    counts = {
-        "diverged": sum(r["status"] != "ok" for r in rows),
-        "max_abs_u": sum("max_abs_u" in violations(r) for r in rows),
-        "settling_time": sum("settling_time" in violations(r) for r in rows),
-        "any": sum(bool(violations(r)) for r in rows),
-    }
-    ranked = sorted(
-        rows,
-        key=lambda r: (
-            r["status"] == "ok",
-            -len(violations(r)),
-            -(r["int_e2"] if r["status"] == "ok" else 0.0),
-            r["index"],
-        ),
-    )
-    worst = [dict(r, violations=violations(r)) for r in ranked[:WORST]]
-    return {
-        "design": design.name,
-        "source": design.source,
-        "digest": design.digest(),
-        "runs": n,
-        "limits": {"max_abs_u": mc.max_abs_u, "max_settling_time": mc.max_settling_time},
-        "counts": counts,
-        "fractions": {k: (v / n if n else math.nan) for k, v in counts.items()},
-        "statistics": stats,
-        "worst": worst,
-        "max_rho_h": max((r["rho_h"] for r in rows), default=math.nan),
-        "quantiles": "empirical, inverted CDF (an actual run's value), over the runs that did not diverge",
-        "conventions": conventions(design.simulation.log_period),
-    }
-
-
-def summary_markdown(summary: dict[str, Any], seed: int) -> str:
-    """Return the summary as Markdown."""
-    s = summary
-    lines = [
-        f"# Monte Carlo campaign: {s['design']}",
-        "",
-        f"{s['runs']} runs, seed {seed}, design {s['source']} (digest {s['digest'][:12]}).",
-        "",
-        f"_{s['conventions']}. Quantiles: {s['quantiles']}._",
-        "",
-        "| metric | p5 | p50 | p95 | max | run of max |",
-        "|---|---|---|---|---|---|",
-    ]
-    for key, e in s["statistics"].items():
-        lines.append(
-            f"| {key} ({UNITS[key]}) | "
-            + " | ".join(f"{e[k]:.4g}" for k in ("p5", "p50", "p95", "max"))
-            + f" | {e['max_run']} |"
-        )
-    lim = s["limits"]
-    lines += ["", "| outcome | runs | fraction |", "|---|---|---|"]
-    labels = {
-        "diverged": "diverged (non-finite state)",
-        "max_abs_u": f"max|u| > {lim['max_abs_u']:g} V",
-        "settling_time": f"settling time > {lim['max_settling_time']:g} s",
-        "any": "any of the above",
-    }
-    for key, label in labels.items():
-        lines.append(f"| {label} | {s['counts'][key]} | {s['fractions'][key]:.1%} |")
-    lines += [
-        "",
-        "## Worst runs",
-        "",
-        "Ranked: diverged first, then by limits left, then by ∫e²dt.",
-        "",
-        "| run | " + " | ".join(DRAWN) + " | status | violations | int_e2 |",
-        "|---|" + "---|" * (len(DRAWN) + 3),
-    ]
-    for r in s["worst"]:
-        lines.append(
-            f"| {r['index']} | "
-            + " | ".join(f"{r[k]:.4g}" for k in DRAWN)
-            + f" | {r['status']} | {', '.join(r['violations']) or '-'} | {r['int_e2']:.4g} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
-def _histograms(rows: list[dict[str, Any]], design: Design) -> bytes:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(14, 6.5), layout="constrained")
-    axes = fig.subplots(2, 4).ravel()
-    ok = [r for r in rows if r["status"] == "ok"]
-    for ax, key in zip(axes, KEYS, strict=True):
-        v = np.array([r[key] for r in ok], dtype=float)
-        finite = v[np.isfinite(v)]
-        if finite.size:
-            ax.hist(finite, bins=min(50, max(5, int(math.sqrt(finite.size)))), color="tab:blue")
-        extra = f", {v.size - finite.size} inf" if v.size > finite.size else ""
-        ax.set_title(f"{key} ({UNITS[key]}){extra}", fontsize=9)
-        ax.set_ylabel("runs")
-    fig.suptitle(f"{design.name}: {len(rows)} runs, {len(rows) - len(ok)} diverged")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    return buf.getvalue()
-
-
-def export(out: Path, design: Design, seed: int) -> dict[str, Any]:
-    """Write runs.csv, summary.json, summary.md and histograms.png from the database."""
-    rows = read_runs(out)
-    text = io.StringIO()
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(COLUMNS)
-    for r in rows:
-        writer.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in COLUMNS])
-    atomic_write(out / "runs.csv", text.getvalue())
-    summary = summarize(rows, design)
-    summary["seed"] = seed
-    atomic_write(out / "summary.json", json_text(summary))
-    atomic_write(out / "summary.md", summary_markdown(summary, seed))
-    atomic_write(out / "histograms.png", _histograms(rows, design))
-    return summary
 
 
 # -- progress --------------------------------------------------------------------------------------

@@ -19,8 +19,9 @@ import pytest
 
 from hgdctl.cli import main
 from hgdctl.design import load_design
+from hgdctl.mcstore import COLUMNS, DATABASE, DRAWN
 from hgdctl.metrics import KEYS, metrics
-from hgdctl.montecarlo import COLUMNS, DATABASE, DRAWN, campaign, draw, run_sample
+from hgdctl.montecarlo import campaign, draw, run_sample
 from hgdctl.simulate import closed_loop
 
 ROOT = Path(__file__).resolve().parents[1]
