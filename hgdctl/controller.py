@@ -197,14 +197,6 @@ class Controller:
             self._fn[which] = f
         return self._fn[which]
 
-    def fixed(self, which: str, values: np.ndarray | None = None) -> ca.Function:
-        """Return a law function with the numeric parameters folded in (for export)."""
-        f = self.function(which)
-        vals = self.params.values if values is None else values
-        syms = f.sx_in()[:-1]
-        outs = f.call([*syms, ca.DM(vals)])
-        return ca.Function(f.name(), syms, outs, f.name_in()[:-1], f.name_out())
-
     # -- numeric convenience (not for inner loops: each call costs ~20 us) ------------
     def init(self, x0: np.ndarray) -> float:
         """Return the initial surface integral z0 for the initial state x0."""
