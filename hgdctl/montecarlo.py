@@ -51,6 +51,7 @@ from .mcstore import (
 )
 from .metrics import KEYS, UNITS, metrics
 from .output import atomic_write
+from .plant import held_uniform
 
 #: Default seconds allowed to reach a Dask scheduler.
 SCHEDULER_TIMEOUT = 10.0
@@ -93,8 +94,7 @@ def draw(design: Design, seed: int, index: int) -> Sample:
     x0 = np.array(sim.x0) + rng.uniform(-spread, spread)
     amp = values[-1]
     n = n_log(design)
-    hold = max(1, round(design.plant.dphi_hold / sim.log_period))
-    dphi = np.repeat(rng.uniform(-amp, amp, size=n // hold + 1), hold)[:n]
+    dphi = held_uniform(rng, amp, n, design.plant.dphi_hold / sim.log_period)
     rows = (1.0, 1.0, 1.0, 1.0)
     if mc.row_scale:  # drawn last, so the other draws do not depend on it
         rows = tuple(float(rng.uniform(mc.row_scale[2 * i], mc.row_scale[2 * i + 1])) for i in range(4))

@@ -28,6 +28,12 @@ from .symbolic import ParamSet
 NX = 4
 
 
+def held_uniform(rng: np.random.Generator, amplitude: float, n: int, hold: float) -> np.ndarray:
+    """The random Delta phi model: n samples uniform in +-amplitude, each value held ``hold`` samples."""
+    k = max(1, round(hold))
+    return np.repeat(rng.uniform(-amplitude, amplitude, size=n // k + 1), k)[:n]
+
+
 def deadzone(y: ca.SX, j: ca.SX) -> ca.SX:
     """Dead zone DZ_j(y): y - j above j, 0 inside the band, y + j below -j."""
     return ca.if_else(y > j, y - j, ca.if_else(y < -j, y + j, 0))
@@ -206,7 +212,4 @@ class Plant:
         spec = self.spec
         if spec.dphi_amplitude == 0.0 or spec.backlash == "none":
             return np.zeros(n)
-        rng = np.random.default_rng(spec.dphi_seed)
-        hold = max(1, round(spec.dphi_hold / period))
-        values = rng.uniform(-spec.dphi_amplitude, spec.dphi_amplitude, size=n // hold + 1)
-        return np.repeat(values, hold)[:n]
+        return held_uniform(np.random.default_rng(spec.dphi_seed), spec.dphi_amplitude, n, spec.dphi_hold / period)
