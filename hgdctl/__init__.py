@@ -1,22 +1,20 @@
 """hgdctl: robust sliding-mode control of harmonic gear drives, from design to C.
 
-The data flow is the package layout::
+The data flow is the package layout, one way down (held by an import-linter contract)::
 
-    design.py   TOML design file -> frozen, validated `Design`
-       |
-    [1] plant.py       nonlinear harmonic drive as CasADi SX; nominal (A, B) StateSpace
-    [2] nominal.py     u0 = -K x by place / lqr / mu (python-control) -> `NominalDesign`
-    [3] surface.py     SMC / ISMC / QISMC surfaces s, their integral state, b(x)
-    [4] controller.py  u = u0 + u1 as one SX law; init(x0) -> z0, step(t, x, z) -> (u, z_next)
-    [5] simulate.py    compiled fixed-step closed loop -> `SimResult`
-        metrics.py     regulation metrics of Tables 2-4 -> `Metrics`
-    [6] verify.py      uncertainty bounds and gain conditions (31), (33)-(36), A1-A3 -> verdicts
-    [7] codegen.py     C export of the controller step, compiled and checked in the loop
-
-    around it: explore.py (u0 variants, compare), widgets.py (notebook panels),
-    report.py (HTML design review), montecarlo.py (campaigns, local or Dask) with
-    mcstore.py (their database, statistics and files),
-    reproduce.py (the paper's tables and figures), bench.py (speed ratios), cli.py
+    app/        one module per CLI command, explore, report, widgets, plotting, reproduce, bench
+      |
+    config/     design files -> frozen, validated `Design`; build(design) -> plant, controller
+      |
+    analysis/   verify          codegen/  export, SIL check     campaigns/  draws, runner, store
+      |
+    sim/        closed loop (plant + controller) -> `SimResult`; metrics -> `Metrics`
+      |
+    control/    nominal u0 (python-control), sliding surfaces, laws -> `Controller`
+      |
+    model/      drive parameters, friction, backlash, stiffness -> `Plant` (CasADi SX)
+      |
+    core/       errors, named SX parameters, C compilation, atomic output
 
 Typical use::
 
@@ -24,20 +22,62 @@ Typical use::
     design = hgdctl.load_design("designs/paper-qismc.toml")
     result = hgdctl.simulate(design)
     print(hgdctl.metrics(result))
+
+The names below are imported on first use, so ``import hgdctl`` (and ``hgdctl --help``)
+does not load CasADi, python-control or matplotlib.
 """
 
-from .controller import Controller as Controller
-from .design import Design as Design
-from .design import DesignError as DesignError
-from .design import load_design as load_design
-from .metrics import Metrics as Metrics
-from .metrics import metrics as metrics
-from .nominal import NominalDesign as NominalDesign
-from .nominal import design_nominal as design_nominal
-from .plant import Plant as Plant
-from .simulate import ClosedLoop as ClosedLoop
-from .simulate import SimResult as SimResult
-from .simulate import closed_loop as closed_loop
-from .simulate import simulate as simulate
+from __future__ import annotations
 
-__version__ = "0.1.0"
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from hgdctl.core.version import __version__ as __version__
+
+#: Public name -> module that defines it.
+_PUBLIC = {
+    "Controller": "hgdctl.control.controller",
+    "Design": "hgdctl.config.design",
+    "DesignError": "hgdctl.config.design",
+    "load_design": "hgdctl.config.design",
+    "Metrics": "hgdctl.sim.metrics",
+    "metrics": "hgdctl.sim.metrics",
+    "NominalDesign": "hgdctl.control.nominal",
+    "design_nominal": "hgdctl.control.nominal",
+    "Plant": "hgdctl.model.plant",
+    "ClosedLoop": "hgdctl.sim.closedloop",
+    "SimResult": "hgdctl.sim.closedloop",
+    "closed_loop": "hgdctl.sim.closedloop",
+    "simulate": "hgdctl.sim.closedloop",
+}
+
+__all__ = [*_PUBLIC, "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'hgdctl' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs
+    from hgdctl.config.design import Design as Design
+    from hgdctl.config.design import DesignError as DesignError
+    from hgdctl.config.design import load_design as load_design
+    from hgdctl.control.controller import Controller as Controller
+    from hgdctl.control.nominal import NominalDesign as NominalDesign
+    from hgdctl.control.nominal import design_nominal as design_nominal
+    from hgdctl.model.plant import Plant as Plant
+    from hgdctl.sim.closedloop import ClosedLoop as ClosedLoop
+    from hgdctl.sim.closedloop import SimResult as SimResult
+    from hgdctl.sim.closedloop import closed_loop as closed_loop
+    from hgdctl.sim.closedloop import simulate as simulate
+    from hgdctl.sim.metrics import Metrics as Metrics
+    from hgdctl.sim.metrics import metrics as metrics

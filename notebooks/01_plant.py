@@ -19,10 +19,10 @@ from IPython.display import Image, Markdown, display
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from hgdctl import params as P
-from hgdctl import plotting
-from hgdctl.explore import notebook_design
-from hgdctl.plant import Plant, backlash_angle, spring_torque
+from hgdctl.app import plotting
+from hgdctl.app.explore import notebook_design
+from hgdctl.model import params as P
+from hgdctl.model.plant import Plant, backlash_angle, spring_torque
 
 ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
 design = notebook_design(ROOT / "designs" / "paper-qismc.toml")

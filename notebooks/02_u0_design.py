@@ -18,9 +18,9 @@ from pathlib import Path
 
 from IPython.display import HTML, Image, Markdown, display
 
-from hgdctl import plotting
-from hgdctl.explore import Comparison, Explorer, lqr_variant, mu_variant, notebook_design, place_variant
-from hgdctl.widgets import U0Panel
+from hgdctl.app import plotting
+from hgdctl.app.explore import Comparison, Explorer, lqr_variant, mu_variant, notebook_design, place_variant
+from hgdctl.app.widgets import U0Panel
 
 ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
 design = notebook_design(ROOT / "designs" / "paper-qismc.toml", ["simulation.ts=1e-5"])

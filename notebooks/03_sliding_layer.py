@@ -6,25 +6,25 @@
 # surface of Utkin and Shi (ISMC, s(0) = 0) and the paper's quadratic integral surface
 # (QISMC, (18)-(19), (32)). The boundary-layer width epsilon and the gains are on sliders;
 # the QISMC gain conditions (33)-(36) and Assumptions 1-3 are shown live when the
-# verification stage (`hgdctl.verify`) is installed.
+# verification stage (`hgdctl.analysis.verify`) is installed.
 
 # %%
 from pathlib import Path
 
 from IPython.display import HTML, Image, Markdown, display
 
-from hgdctl import plotting
-from hgdctl.explore import Explorer, notebook_design
-from hgdctl.report import available
-from hgdctl.widgets import LayerPanel
+from hgdctl.app import plotting
+from hgdctl.app.explore import Explorer, notebook_design
+from hgdctl.app.report import available
+from hgdctl.app.widgets import LayerPanel
 
 ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
 design = notebook_design(ROOT / "designs" / "paper-qismc.toml")
 explorer = Explorer(design)
-if not available("hgdctl.verify"):
+if not available("hgdctl.analysis.verify"):
     display(
         Markdown(
-            "_Note: gain verification (`hgdctl.verify`) is not installed in this build; "
+            "_Note: gain verification (`hgdctl.analysis.verify`) is not installed in this build; "
             "the verdicts below are left out._"
         )
     )

@@ -5,7 +5,7 @@
 # step is generated as C from the same CasADi expression the simulator uses, compiled,
 # and run in closed loop with the nonlinear plant at the controller period Ts, against the
 # Python sampled-data simulation (the software-in-the-loop check), with its step time.
-# This needs the export stage (`hgdctl.codegen`); without it, the notebook says so and
+# This needs the export stage (`hgdctl.codegen.export`); without it, the notebook says so and
 # shows the sampled-data simulation that the C code would have to match.
 
 # %%
@@ -14,9 +14,9 @@ from pathlib import Path
 
 from IPython.display import HTML, Image, Markdown, display
 
-from hgdctl import plotting
-from hgdctl.explore import explore, notebook_design
-from hgdctl.report import available, kv_html, metrics_html, summarize
+from hgdctl.app import plotting
+from hgdctl.app.explore import explore, notebook_design
+from hgdctl.app.report import available, kv_html, metrics_html, summarize
 
 ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
 design = notebook_design(ROOT / "designs" / "paper-qismc.toml", ["simulation.ts=1e-5"])
@@ -33,8 +33,8 @@ display(Image(plotting.png_bytes(plotting.overlay_figure({run.label: run.result}
 # ## Export and closed-loop C check
 
 # %%
-if available("hgdctl.codegen"):
-    from hgdctl import codegen
+if available("hgdctl.codegen.export"):
+    from hgdctl.codegen import export as codegen
 
     out = Path(tempfile.mkdtemp(prefix="hgdctl-export-"))
     exported = codegen.export(design, out, real="double")
@@ -46,7 +46,7 @@ if available("hgdctl.codegen"):
 else:
     display(
         Markdown(
-            "_Note: the C export stage (`hgdctl.codegen`) is not installed in this build; "
+            "_Note: the C export stage (`hgdctl.codegen.export`) is not installed in this build; "
             "`hgdctl export` and its closed-loop check are not available yet._"
         )
     )

@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hgdctl import codegen
-from hgdctl.cli import main
-from hgdctl.design import from_dict, load_design
-from hgdctl.errors import HgdctlError
-from hgdctl.simulate import closed_loop
+from hgdctl.app.cli import main
+from hgdctl.codegen import export as codegen
+from hgdctl.config.design import from_dict, load_design
+from hgdctl.core.errors import HgdctlError
+from hgdctl.sim.closedloop import closed_loop
 
 DESIGNS = Path(__file__).resolve().parents[1] / "designs"
 ALL = ("paper-qismc", "paper-ismc", "paper-smc", "lqr-qismc", "place-qismc")

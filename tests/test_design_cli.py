@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from hgdctl.cli import main
-from hgdctl.design import Design, load_design, to_toml
-from hgdctl.metrics import KEYS
-from hgdctl.reproduce import paper_design
+from hgdctl.app.cli import main
+from hgdctl.app.reproduce import paper_design
+from hgdctl.config.design import Design, load_design, to_toml
+from hgdctl.sim.metrics import KEYS
 
 DESIGNS = Path(__file__).resolve().parent.parent / "designs"
 
@@ -33,7 +33,7 @@ def test_toml_round_trip_and_overrides() -> None:
 def load_design_text(text: str) -> Design:
     import tomllib
 
-    from hgdctl.design import from_dict
+    from hgdctl.config.design import from_dict
 
     return from_dict(tomllib.loads(text))
 
@@ -95,7 +95,7 @@ def test_bad_override_names_the_option(capsys: pytest.CaptureFixture) -> None:
 
 def test_console_entry_point_exits_2_without_traceback(tmp_path: Path) -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "hgdctl.cli", "simulate", str(tmp_path / "nope.toml")], capture_output=True, text=True
+        [sys.executable, "-m", "hgdctl", "simulate", str(tmp_path / "nope.toml")], capture_output=True, text=True
     )
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr

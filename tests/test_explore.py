@@ -21,14 +21,14 @@ import pytest
 import scipy.linalg
 from matplotlib.image import imread
 
-from hgdctl import plotting
-from hgdctl.cli import main
-from hgdctl.design import DesignError, load_design
-from hgdctl.errors import HgdctlError
-from hgdctl.explore import Comparison, Explorer, explore, lqr_variant, mu_variant, place_variant
-from hgdctl.metrics import KEYS, regulation_metrics
-from hgdctl.simulate import simulate
-from hgdctl.widgets import LayerPanel, U0Panel
+from hgdctl.app import plotting
+from hgdctl.app.cli import main
+from hgdctl.app.explore import Comparison, Explorer, explore, lqr_variant, mu_variant, place_variant
+from hgdctl.app.widgets import LayerPanel, U0Panel
+from hgdctl.config.design import DesignError, load_design
+from hgdctl.core.errors import HgdctlError
+from hgdctl.sim.closedloop import simulate
+from hgdctl.sim.metrics import KEYS, regulation_metrics
 
 DESIGNS = Path(__file__).resolve().parent.parent / "designs"
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hgdctl.metrics import deterioration, regulation_metrics
+from hgdctl.sim.metrics import deterioration, regulation_metrics
 
 #: Sampling-limited tolerance: one sample of the grid below.
 DT = 1e-5

@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hgdctl.cli import main
-from hgdctl.design import load_design
-from hgdctl.mcstore import COLUMNS, DATABASE, DRAWN
-from hgdctl.metrics import KEYS, metrics
-from hgdctl.montecarlo import campaign, draw, run_sample
-from hgdctl.simulate import closed_loop
+from hgdctl.app.cli import main
+from hgdctl.campaigns.runner import campaign, draw, run_sample
+from hgdctl.campaigns.store import COLUMNS, DATABASE, DRAWN
+from hgdctl.config.design import load_design
+from hgdctl.sim.closedloop import closed_loop
+from hgdctl.sim.metrics import KEYS, metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGN = str(ROOT / "designs" / "paper-qismc.toml")
@@ -80,7 +80,7 @@ def _wait_rows(out: Path, k: int, proc: subprocess.Popen) -> int:
 def _cli(*args: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.Popen(
-        [sys.executable, "-m", "hgdctl.cli", *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-m", "hgdctl", *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
 
 

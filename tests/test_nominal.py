@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from hgdctl.design import DesignError, NominalSpec, PlantSpec
-from hgdctl.nominal import design_nominal, mu_gain
-from hgdctl.plant import Plant
+from hgdctl.config.design import DesignError, NominalSpec, PlantSpec
+from hgdctl.control.nominal import design_nominal, mu_gain
+from hgdctl.model.plant import Plant
 
 #: Relative tolerance on the paper's printed eigenvalues (3-4 printed digits).
 PRINTED_RTOL = 2e-3

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from hgdctl.cli import main
-from hgdctl.metrics import KEYS
-from hgdctl.reproduce import KINDS, PAPER_TABLES, TABLE4_KEYS
+from hgdctl.app.cli import main
+from hgdctl.app.reproduce import KINDS, PAPER_TABLES, TABLE4_KEYS
+from hgdctl.sim.metrics import KEYS
 
 DESIGNS = Path(__file__).resolve().parent.parent / "designs"
 #: Figures 6-19 of the paper (one per number).

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from hgdctl.design import Design, load_design
-from hgdctl.metrics import metrics
-from hgdctl.simulate import AUTO_STABILITY_RATIO, AUTO_STEP_RATIO, RK4_REAL_LIMIT, CoarseStepWarning, closed_loop
+from hgdctl.config.design import Design, load_design
+from hgdctl.sim.closedloop import AUTO_STABILITY_RATIO, AUTO_STEP_RATIO, RK4_REAL_LIMIT, CoarseStepWarning, closed_loop
+from hgdctl.sim.metrics import metrics
 
 LINEAR = ["plant.friction=false", 'plant.backlash="none"', "plant.uncertainty=false"]
 #: Linear plant + linear feedback vs expm (relative to each state's peak).

@@ -11,10 +11,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hgdctl.cli import main
-from hgdctl.design import load_design
-from hgdctl.simulate import closed_loop
-from hgdctl.verify import CONDITION_IDS, Bound, Gains, Model, check, suggest, verify
+from hgdctl.analysis.verify import CONDITION_IDS, Bound, Gains, Model, check, suggest, verify
+from hgdctl.app.cli import main
+from hgdctl.config.design import load_design
+from hgdctl.sim.closedloop import closed_loop
 
 DESIGNS = Path(__file__).resolve().parent.parent / "designs"
 PAPER = DESIGNS / "paper-qismc.toml"

@@ -22,7 +22,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .output import atomic_write
+from hgdctl.core.output import atomic_write
 
 #: Resolution of written PNG files (dots per inch): sharp at 8 cm column width.
 DPI = 150

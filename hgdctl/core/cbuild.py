@@ -16,7 +16,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .errors import HgdctlError
+from hgdctl.core.errors import HgdctlError
 
 #: Flags of the simulation libraries.
 CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-semantic-interposition")

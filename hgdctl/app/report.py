@@ -20,12 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from . import plotting
-from .design import Design, to_toml
-from .errors import HgdctlError
-from .explore import DEFAULT_EXPORT_TS, explore
-from .metrics import KEYS, LABELS, UNITS, Metrics, conventions
-from .nominal import NominalDesign
+from hgdctl.app import plotting
+from hgdctl.app.explore import DEFAULT_EXPORT_TS, explore
+from hgdctl.config.design import Design, to_toml
+from hgdctl.control.nominal import NominalDesign
+from hgdctl.core.errors import HgdctlError
+from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions
 
 # -- HTML -------------------------------------------------------------------------------
 _CSS = """
@@ -80,7 +80,7 @@ def _img(fig, alt: str) -> str:
 
 
 def available(module: str) -> bool:
-    """Whether an optional stage (``hgdctl.verify``, ``hgdctl.codegen``) is installed."""
+    """Whether an optional stage (``hgdctl.analysis.verify``, ``hgdctl.codegen.export``) is installed."""
     try:
         return importlib.util.find_spec(module) is not None
     except (ImportError, ValueError):
@@ -113,10 +113,10 @@ def kv_html(items: Mapping[str, Any]) -> str:
 
 
 def verification_html(design: Design) -> str:
-    """Return the gain-condition verdicts of ``hgdctl.verify`` as HTML, or a note why there are none."""
-    if not available("hgdctl.verify"):
-        return '<p class="note">Gain verification (hgdctl.verify) is not installed in this build.</p>'
-    verify = importlib.import_module("hgdctl.verify")
+    """Return the gain-condition verdicts of ``hgdctl.analysis.verify`` as HTML, or a note why there are none."""
+    if not available("hgdctl.analysis.verify"):
+        return '<p class="note">Gain verification (hgdctl.analysis.verify) is not installed in this build.</p>'
+    verify = importlib.import_module("hgdctl.analysis.verify")
     try:
         rep = verify.verify(design)
     except HgdctlError as exc:
@@ -140,10 +140,10 @@ def verification_html(design: Design) -> str:
 
 
 def export_html(design: Design, ts: float = DEFAULT_EXPORT_TS) -> str:
-    """Return the C export summary and closed-loop C check of ``hgdctl.codegen`` as HTML, or a note."""
-    if not available("hgdctl.codegen"):
-        return '<p class="note">C export (hgdctl.codegen) is not installed in this build.</p>'
-    codegen = importlib.import_module("hgdctl.codegen")
+    """Return the C export summary and closed-loop C check of ``hgdctl.codegen.export`` as HTML, or a note."""
+    if not available("hgdctl.codegen.export"):
+        return '<p class="note">C export (hgdctl.codegen.export) is not installed in this build.</p>'
+    codegen = importlib.import_module("hgdctl.codegen.export")
     sampled = design if design.simulation.ts > 0 else design.replace({"simulation.ts": ts})
     parts = [f"<p>controller period Ts = {sampled.simulation.ts:g} s</p>"]
     try:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from .design import DesignError, NominalSpec
+from hgdctl.config.design import DesignError, NominalSpec
 
 #: |CB| below this is treated as singular (units of C B).
 SINGULAR_CB = 1e-12

@@ -5,15 +5,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .design import load_design
-from .metrics import KEYS, conventions, format_table, metrics
-from .output import atomic_write, json_text
-from .simulate import simulate
+from hgdctl.config.design import load_design
+from hgdctl.core.output import atomic_write, json_text
+from hgdctl.sim.closedloop import simulate
+from hgdctl.sim.metrics import KEYS, conventions, format_table, metrics
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``simulate`` and ``reproduce``."""
-    from .cli import add_design_arguments
+    from hgdctl.app.cli import add_design_arguments
 
     p = sub.add_parser(
         "simulate",
@@ -57,7 +57,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         )
         atomic_write(args.json, json_text(payload))
     if args.plot:
-        from .plotting import plot_run
+        from hgdctl.app.plotting import plot_run
 
         plot_run(result, Path(args.plot))
     return 0 if result.status == "ok" else 1
@@ -65,7 +65,7 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 def run_reproduce(args: argparse.Namespace) -> int:
     """Handle ``hgdctl reproduce``."""
-    from .reproduce import reproduce
+    from hgdctl.app.reproduce import reproduce
 
     reproduce(Path(args.out), Path(args.designs) if args.designs else None, echo=print)
     return 0

@@ -30,10 +30,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .design import Design, DesignError, load_design, to_toml
-from .errors import HgdctlError
-from .output import atomic_write, json_text
-from .plant import spring_torque
+from hgdctl.config.design import Design, DesignError, load_design, to_toml
+from hgdctl.core.errors import HgdctlError
+from hgdctl.core.output import atomic_write, json_text
+from hgdctl.model.plant import spring_torque
 
 #: Default safety factor of `suggest`: every suggested gain is this times its smallest admissible value.
 SAFETY = 1.2
@@ -372,7 +372,7 @@ def _region(design: Design, echo: Any = None) -> Region:
         return Region("box", float(np.linalg.norm(v.box)), tuple(v.box), "verify.box")
     if v.radius > 0:
         return Region("radius", v.radius, (), "verify.radius")
-    from .simulate import simulate
+    from hgdctl.sim.closedloop import simulate
 
     result = simulate(design)
     if result.status != "ok":
@@ -497,7 +497,7 @@ def verify(design: Design) -> VerifyReport:
 
 
 def _verify(design: Design, t0: float) -> VerifyReport:
-    from .simulate import closed_loop
+    from hgdctl.sim.closedloop import closed_loop
 
     region = _region(design)
     cl = closed_loop(design)
@@ -625,7 +625,7 @@ def suggest(design: Design, safety: float = SAFETY, report: VerifyReport | None 
 
 
 def _model_g(design: Design) -> np.ndarray:
-    from .simulate import closed_loop
+    from hgdctl.sim.closedloop import closed_loop
 
     return closed_loop(design).plant.B.ravel()
 
@@ -665,7 +665,7 @@ def format_report(rep: VerifyReport) -> str:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``verify``."""
-    from .cli import add_design_arguments
+    from hgdctl.app.cli import add_design_arguments
 
     p = sub.add_parser(
         "verify",

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .design import Design, load_design
-from .metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, metrics
-from .output import atomic_write, json_text
-from .simulate import SimResult, simulate
+from hgdctl.config.design import Design, load_design
+from hgdctl.core.output import atomic_write, json_text
+from hgdctl.sim.closedloop import SimResult, simulate
+from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, metrics
 
 KINDS = ("qismc", "ismc", "smc")
 TABLE_KEYS = KEYS[:6]
@@ -151,7 +151,7 @@ def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None
 
 def notes_text() -> str:
     """Return the README section "Reproducing the paper" (also written to the output folder)."""
-    readme = Path(__file__).resolve().parent.parent / "README.md"
+    readme = Path(__file__).resolve().parents[2] / "README.md"
     if readme.exists():
         text = readme.read_text()
         start = text.find("## Reproducing the paper")
@@ -186,7 +186,7 @@ def _plot(
     """One paper-style figure: signal ``q`` of the three controllers overlaid (the project's plot style)."""
     import matplotlib
 
-    from .plotting import STYLE, TIME_LABEL, _figure, _line, save
+    from hgdctl.app.plotting import STYLE, TIME_LABEL, _figure, _line, save
 
     with matplotlib.rc_context(STYLE):
         fig, (ax,) = _figure(1, height=3.2)

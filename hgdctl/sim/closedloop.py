@@ -30,12 +30,12 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from .build import build_library, generate
-from .controller import Controller
-from .design import Design
-from .errors import HgdctlError
-from .nominal import NominalDesign, design_nominal
-from .plant import Plant
+from hgdctl.config.design import Design
+from hgdctl.control.controller import Controller
+from hgdctl.control.nominal import NominalDesign, design_nominal
+from hgdctl.core.cbuild import build_library, generate
+from hgdctl.core.errors import HgdctlError
+from hgdctl.model.plant import Plant
 
 #: RK4's stability limit on the negative real axis, |lambda| h <= 2.785.
 RK4_REAL_LIMIT = 2.785

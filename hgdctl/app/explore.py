@@ -31,13 +31,13 @@ from typing import Any
 
 import numpy as np
 
-from . import plotting
-from .design import Design, load_design
-from .errors import HgdctlError
-from .metrics import KEYS, UNITS, Metrics, conventions, format_table, metrics
-from .nominal import NominalDesign, design_nominal, mu_gain
-from .output import atomic_write, json_text
-from .simulate import ClosedLoop, SimResult, closed_loop
+from hgdctl.app import plotting
+from hgdctl.config.design import Design, load_design
+from hgdctl.control.nominal import NominalDesign, design_nominal, mu_gain
+from hgdctl.core.errors import HgdctlError
+from hgdctl.core.output import atomic_write, json_text
+from hgdctl.sim.closedloop import ClosedLoop, SimResult, closed_loop
+from hgdctl.sim.metrics import KEYS, UNITS, Metrics, conventions, format_table, metrics
 
 #: Controller keys compiled into the loop's structure (a change builds another loop, once).
 STRUCTURAL = ("kind", "switching", "integration")
@@ -358,7 +358,7 @@ def compare(designs: Iterable[Design]) -> Comparison:
 # -- command line -----------------------------------------------------------------------
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``compare`` and ``report``."""
-    from .cli import add_design_arguments
+    from hgdctl.app.cli import add_design_arguments
 
     p = sub.add_parser(
         "compare",
@@ -411,7 +411,7 @@ def run_report(args: argparse.Namespace) -> int:
         raise HgdctlError(f"-o {out}: the report is HTML; name the file FILE.html")
     if not (args.export_ts > 0 and math.isfinite(args.export_ts)):
         raise HgdctlError(f"--export-ts {args.export_ts:g}: must be a positive controller period (s), e.g. 1e-5")
-    from .report import report_html  # the report imports this module
+    from hgdctl.app.report import report_html  # the report imports this module
 
     design = load_design(args.design, args.overrides)
     atomic_write(

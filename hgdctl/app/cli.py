@@ -11,16 +11,16 @@ import importlib
 import sys
 import warnings
 
-from .errors import HgdctlError
+from hgdctl.core.errors import HgdctlError
 
 #: Modules that contribute subcommands, in the order of the pipeline.
 COMMAND_MODULES = (
-    "hgdctl.commands",  # simulate, reproduce
-    "hgdctl.verify",  # verify
-    "hgdctl.codegen",  # export
-    "hgdctl.explore",  # compare, report
-    "hgdctl.montecarlo",  # montecarlo
-    "hgdctl.bench",  # bench sim | export | montecarlo
+    "hgdctl.app.commands",  # simulate, reproduce
+    "hgdctl.analysis.verify",  # verify
+    "hgdctl.codegen.export",  # export
+    "hgdctl.app.explore",  # compare, report
+    "hgdctl.campaigns.runner",  # montecarlo
+    "hgdctl.app.bench",  # bench sim | export | montecarlo
 )
 
 

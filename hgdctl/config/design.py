@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import HgdctlError
-from .params import LOAD_FRICTION, STATIC_RATIO
+from hgdctl.core.errors import HgdctlError
+from hgdctl.model.params import LOAD_FRICTION, STATIC_RATIO
 
 
 class DesignError(HgdctlError, ValueError):

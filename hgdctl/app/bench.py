@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from .build import build_library
+from hgdctl.core.cbuild import build_library
 
 #: The paper's QISMC closed loop written by hand: paper coefficients (51), linear stiffness,
 #: dead-zone backlash of half-width j, Karnopp friction with the (52) polynomial on both
@@ -134,8 +134,8 @@ def bench_sim(args: argparse.Namespace) -> int:
     """Handle ``hgdctl bench sim``."""
     import control
 
-    from .reproduce import paper_design
-    from .simulate import closed_loop
+    from hgdctl.app.reproduce import paper_design
+    from hgdctl.sim.closedloop import closed_loop
 
     horizon, dt = args.horizon, args.dt
     design = paper_design("qismc").replace([f"simulation.horizon={horizon!r}", f"simulation.dt={dt!r}"])
@@ -212,7 +212,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--repeat", type=int, default=5, help="timing repeats (best is kept)")
     b.add_argument("--skip-baseline", action="store_true", help="skip the slow input_output_response run")
     b.set_defaults(handler=bench_sim)
-    for name in ("hgdctl.codegen", "hgdctl.montecarlo"):
+    for name in ("hgdctl.codegen.export", "hgdctl.campaigns.runner"):
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .symbolic import norm
+from hgdctl.core.symbolic import norm
 
 
 @dataclass(frozen=True)

@@ -11,10 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from . import plotting
-from .errors import HgdctlError
-from .explore import Comparison, Exploration, Explorer, _fmt_complex, lqr_variant, mu_variant, place_variant
-from .report import available, metrics_html, verification_html
+from hgdctl.app import plotting
+from hgdctl.app.explore import Comparison, Exploration, Explorer, _fmt_complex, lqr_variant, mu_variant, place_variant
+from hgdctl.app.report import available, metrics_html, verification_html
+from hgdctl.core.errors import HgdctlError
 
 
 # -- widgets (notebooks) ----------------------------------------------------------------
@@ -133,7 +133,7 @@ class U0Panel:
 class LayerPanel:
     """SMC, ISMC and QISMC on the same u0: epsilon and gains on sliders, overlays, metrics, verdicts.
 
-    The gain-condition verdicts of the QISMC row come from ``hgdctl.verify`` when it is installed.
+    The gain-condition verdicts of the QISMC row come from ``hgdctl.analysis.verify`` when it is installed.
     """
 
     KINDS = ("smc", "ismc", "qismc")
@@ -141,7 +141,7 @@ class LayerPanel:
     def __init__(self, explorer: Explorer, verify: bool = True) -> None:
         w = _widgets()
         self.explorer = explorer
-        self.verify = verify and available("hgdctl.verify")
+        self.verify = verify and available("hgdctl.analysis.verify")
         c = explorer.base.controller
         opts = {"continuous_update": False, "style": {"description_width": "11em"}, "layout": {"width": "32em"}}
         self.sliders = {
@@ -176,6 +176,6 @@ class LayerPanel:
             self.verdicts.value = verification_html(self.comparison.items["qismc"].design)
         else:
             self.verdicts.value = (
-                '<p class="note">Gain verification (hgdctl.verify) is not installed in this build.</p>'
+                '<p class="note">Gain verification (hgdctl.analysis.verify) is not installed in this build.</p>'
             )
         return self.comparison

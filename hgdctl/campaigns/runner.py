@@ -3,13 +3,13 @@
 A campaign draws N plants from ``[montecarlo]`` of a design (Delta A and Delta B scales,
 friction level, backlash width, Delta phi amplitude, initial-state spread), runs the
 compiled closed loop of the design for each (one compiled library serves every sample:
-the drawn values are runtime parameters) and scores it with `hgdctl.metrics`.
+the drawn values are runtime parameters) and scores it with `hgdctl.sim.metrics`.
 
 Reproducibility: run ``i`` of a campaign with seed ``S`` draws from
 ``numpy.random.SeedSequence(S, spawn_key=(i,))`` alone, so the results do not depend on
 the backend, the number of workers or the batching.
 
-Storage (`hgdctl.mcstore`): ``campaign.sqlite`` in the output folder receives every
+Storage (`hgdctl.campaigns.store`): ``campaign.sqlite`` in the output folder receives every
 finished run in its own transaction (a batch of runs at most), so Ctrl-C or a crash loses
 no finished run, and ``resume=True`` computes only the missing indices. When every run is
 present the folder gets ``runs.csv``, ``summary.json``, ``summary.md`` and ``histograms.png``.
@@ -33,9 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .design import Design, from_dict, load_design
-from .errors import HgdctlError
-from .mcstore import (
+from hgdctl.campaigns.store import (
     DATABASE,
     DRAWN,
     ROW_COLUMNS,
@@ -49,9 +47,11 @@ from .mcstore import (
     read_runs,
     store,
 )
-from .metrics import KEYS, UNITS, metrics
-from .output import atomic_write
-from .plant import held_uniform
+from hgdctl.config.design import Design, from_dict, load_design
+from hgdctl.core.errors import HgdctlError
+from hgdctl.core.output import atomic_write
+from hgdctl.model.plant import held_uniform
+from hgdctl.sim.metrics import KEYS, UNITS, metrics
 
 #: Default seconds allowed to reach a Dask scheduler.
 SCHEDULER_TIMEOUT = 10.0
@@ -108,7 +108,7 @@ _LOCK = threading.Lock()
 
 def _loop(data: dict, source: str, digest: str) -> tuple[Design, Any]:
     """Return (design, closed loop) of a campaign, built once per process."""
-    from .simulate import closed_loop
+    from hgdctl.sim.closedloop import closed_loop
 
     with _LOCK:
         if digest not in _LOOPS:
@@ -340,7 +340,7 @@ def campaign(
 
 
 def _design_toml(design: Design) -> str:
-    from .design import to_toml
+    from hgdctl.config.design import to_toml
 
     return to_toml(design)
 
@@ -435,7 +435,7 @@ def _run_dask(
 # -- command line -------------------------------------------------------------------------------------
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``montecarlo``."""
-    from .cli import add_design_arguments
+    from hgdctl.app.cli import add_design_arguments
 
     p = sub.add_parser(
         "montecarlo",
@@ -521,8 +521,8 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
     hand-written C RK4 loop of the same model on the same cores, and the per-run cost through Dask."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from .bench import _DBL, handwritten_library, handwritten_parameters
-    from .reproduce import paper_design
+    from hgdctl.app.bench import _DBL, handwritten_library, handwritten_parameters
+    from hgdctl.app.reproduce import paper_design
 
     if args.n <= 0 or args.workers <= 0:
         raise CampaignError("--n and --workers must be positive integers")

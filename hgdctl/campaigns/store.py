@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from .design import Design
-from .errors import HgdctlError
-from .metrics import KEYS, UNITS, conventions
-from .output import atomic_write, json_text
+from hgdctl.config.design import Design
+from hgdctl.core.errors import HgdctlError
+from hgdctl.core.output import atomic_write, json_text
+from hgdctl.sim.metrics import KEYS, UNITS, conventions
 
 #: Name of the campaign database inside the output folder.
 DATABASE = "campaign.sqlite"

@@ -31,13 +31,13 @@ from string import Template
 import casadi as ca
 import numpy as np
 
-from . import __version__
-from . import ctemplates as T
-from .build import build_library, compiler, generate
-from .design import Design, DesignError
-from .errors import HgdctlError
-from .metrics import KEYS, Metrics, metrics
-from .simulate import ClosedLoop, SimResult, _flatten, closed_loop
+from hgdctl.codegen import ctemplates as T
+from hgdctl.config.design import Design, DesignError
+from hgdctl.core.cbuild import build_library, compiler, generate
+from hgdctl.core.errors import HgdctlError
+from hgdctl.core.version import __version__
+from hgdctl.sim.closedloop import ClosedLoop, SimResult, _flatten, closed_loop
+from hgdctl.sim.metrics import KEYS, Metrics, metrics
 
 #: Flags every exported file must compile with (the firmware contract: strict C99, no warnings).
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
@@ -575,7 +575,7 @@ def _metric_scale(key: str, design: Design, value: float) -> float:
 # -- command line -------------------------------------------------------------------------
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``export``."""
-    from .cli import add_design_arguments
+    from hgdctl.app.cli import add_design_arguments
 
     p = sub.add_parser(
         "export",
@@ -597,7 +597,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run_export(args: argparse.Namespace) -> int:
     """Handle ``hgdctl export``."""
-    from .design import load_design
+    from hgdctl.config.design import load_design
 
     design = export_design(load_design(args.design, args.overrides), args.ts, args.integration)
     res = export(design, args.out, real=args.real)
@@ -613,7 +613,7 @@ def run_export(args: argparse.Namespace) -> int:
 
 def register_bench(bench_sub: argparse._SubParsersAction) -> None:
     """Add ``bench export`` (called by ``hgdctl bench``)."""
-    from .cli import add_design_arguments
+    from hgdctl.app.cli import add_design_arguments
 
     p = bench_sub.add_parser(
         "export",
@@ -631,7 +631,7 @@ def register_bench(bench_sub: argparse._SubParsersAction) -> None:
 
 def run_bench(args: argparse.Namespace) -> int:
     """Handle ``hgdctl bench export``."""
-    from .design import load_design
+    from hgdctl.config.design import load_design
 
     design = load_design(args.design, args.overrides)
     ts = args.ts if args.ts is not None else (design.simulation.ts or 1e-5)

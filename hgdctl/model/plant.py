@@ -21,9 +21,9 @@ import casadi as ca
 import control
 import numpy as np
 
-from . import params as P
-from .design import PlantSpec
-from .symbolic import ParamSet
+from hgdctl.config.design import PlantSpec
+from hgdctl.core.symbolic import ParamSet
+from hgdctl.model import params as P
 
 NX = 4
 

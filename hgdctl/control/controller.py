@@ -21,10 +21,10 @@ import casadi as ca
 import control
 import numpy as np
 
-from . import surface as S
-from .design import ControllerSpec, DesignError
-from .nominal import SINGULAR_CB, NominalDesign
-from .symbolic import ParamSet, norm, switching
+from hgdctl.config.design import ControllerSpec, DesignError
+from hgdctl.control import surfaces as S
+from hgdctl.control.nominal import SINGULAR_CB, NominalDesign
+from hgdctl.core.symbolic import ParamSet, norm, switching
 
 NX = 4
 
