@@ -37,6 +37,7 @@ from hgdctl.core.version import __version__ as __version__
 #: Public name -> module that defines it.
 _PUBLIC = {
     "Controller": "hgdctl.control.controller",
+    "PlantModel": "hgdctl.model.base",
     "Design": "hgdctl.config.design",
     "DesignError": "hgdctl.config.design",
     "load_design": "hgdctl.config.design",
@@ -47,8 +48,10 @@ _PUBLIC = {
     "Plant": "hgdctl.model.plant",
     "ClosedLoop": "hgdctl.sim.closedloop",
     "SimResult": "hgdctl.sim.closedloop",
-    "closed_loop": "hgdctl.sim.closedloop",
-    "simulate": "hgdctl.sim.closedloop",
+    "closed_loop": "hgdctl.config.build",
+    "simulate": "hgdctl.config.build",
+    "build": "hgdctl.config.build",
+    "nominal_model": "hgdctl.config.build",
 }
 
 __all__ = [*_PUBLIC, "__version__"]
@@ -68,16 +71,19 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs
+    from hgdctl.config.build import build as build
+    from hgdctl.config.build import closed_loop as closed_loop
+    from hgdctl.config.build import nominal_model as nominal_model
+    from hgdctl.config.build import simulate as simulate
     from hgdctl.config.design import Design as Design
     from hgdctl.config.design import DesignError as DesignError
     from hgdctl.config.design import load_design as load_design
     from hgdctl.control.controller import Controller as Controller
     from hgdctl.control.nominal import NominalDesign as NominalDesign
     from hgdctl.control.nominal import design_nominal as design_nominal
+    from hgdctl.model.base import PlantModel as PlantModel
     from hgdctl.model.plant import Plant as Plant
     from hgdctl.sim.closedloop import ClosedLoop as ClosedLoop
     from hgdctl.sim.closedloop import SimResult as SimResult
-    from hgdctl.sim.closedloop import closed_loop as closed_loop
-    from hgdctl.sim.closedloop import simulate as simulate
     from hgdctl.sim.metrics import Metrics as Metrics
     from hgdctl.sim.metrics import metrics as metrics

@@ -33,14 +33,14 @@ display(Image(plotting.png_bytes(plotting.overlay_figure({run.label: run.result}
 # ## Export and closed-loop C check
 
 # %%
-if available("hgdctl.codegen.export"):
-    from hgdctl.codegen import export as codegen
+if available("hgdctl.config.exporting"):
+    from hgdctl.config import exporting
 
     out = Path(tempfile.mkdtemp(prefix="hgdctl-export-"))
-    exported = codegen.export(design, out, real="double")
+    exported = exporting.export_files(design, out, real="double")
     display(Markdown(f"exported to `{out}`: " + ", ".join(sorted(p.name for p in out.iterdir()))))
     display(HTML(kv_html(summarize(exported))))
-    sil = codegen.sil_check(design)
+    sil = exporting.sil_check(design)
     display(Markdown("### software-in-the-loop check"))
     display(HTML(kv_html(summarize(sil))))
 else:

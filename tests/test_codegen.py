@@ -13,11 +13,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hgdctl.app import bench
 from hgdctl.app.cli import main
-from hgdctl.codegen import export as codegen
+from hgdctl.codegen import sil
+from hgdctl.codegen.export import STRICT_FLAGS, CompiledExport
+from hgdctl.config.build import closed_loop
 from hgdctl.config.design import from_dict, load_design
+from hgdctl.config.exporting import export_files, sil_check
+from hgdctl.core.cbuild import compiler
 from hgdctl.core.errors import HgdctlError
-from hgdctl.sim.closedloop import closed_loop
+from hgdctl.sim.metrics import KEYS
 
 DESIGNS = Path(__file__).resolve().parents[1] / "designs"
 ALL = ("paper-qismc", "paper-ismc", "paper-smc", "lqr-qismc", "place-qismc")
@@ -36,7 +41,7 @@ def _design(name: str, extra: list[str] | None = None):
 
 def test_export_files_hash_and_json(tmp_path: Path) -> None:
     d = _design("paper-qismc")
-    res = codegen.export(d, tmp_path / "out")
+    res = export_files(d, tmp_path / "out")
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert names == ["paper_qismc.c", "paper_qismc.h", "paper_qismc.json", "paper_qismc_main.c"]
     rec = json.loads(res.files["json"].read_text())
@@ -51,14 +56,15 @@ def test_export_files_hash_and_json(tmp_path: Path) -> None:
     assert "typedef double paper_qismc_real;" in header
     assert "casadi" not in header.lower().replace("with casadi", "")  # no CasADi types in the API
     for sig in (
-        "int paper_qismc_init(paper_qismc_state* st, const paper_qismc_real x0[4]);",
-        "int paper_qismc_step(paper_qismc_state* st, const paper_qismc_real x[4], paper_qismc_real* u);",
+        "int paper_qismc_init(paper_qismc_state* st, const paper_qismc_real x0[PAPER_QISMC_NX]);",
+        "int paper_qismc_step(paper_qismc_state* st, const paper_qismc_real x[PAPER_QISMC_NX], paper_qismc_real* u);",
+        "#define PAPER_QISMC_NX 4",  # the drive's state count, read off the model
     ):
         assert sig in header
 
 
 def test_generated_c_uses_tanh_never_exponentials(tmp_path: Path) -> None:
-    res = codegen.export(_design("paper-qismc"), tmp_path)
+    res = export_files(_design("paper-qismc"), tmp_path)
     src = res.files["source"].read_text()
     assert re.search(r"\btanh\(", src)
     assert not re.search(r"\bexpf?\(", src)
@@ -68,10 +74,10 @@ def test_no_writable_globals_and_prefixed_symbols(tmp_path: Path) -> None:
     nm = shutil.which("nm")
     if nm is None:
         pytest.skip("nm (binutils) not installed")
-    res = codegen.export(_design("paper-ismc"), tmp_path)
+    res = export_files(_design("paper-ismc"), tmp_path)
     obj = tmp_path / "x.o"
-    cc = codegen.compiler()
-    subprocess.run([cc, *codegen.STRICT_FLAGS, "-c", str(res.files["source"]), "-o", str(obj)], check=True)
+    cc = compiler()
+    subprocess.run([cc, *STRICT_FLAGS, "-c", str(res.files["source"]), "-o", str(obj)], check=True)
     rows = [ln.split() for ln in subprocess.run([nm, str(obj)], capture_output=True, text=True).stdout.splitlines()]
     writable = [r for r in rows if len(r) == 3 and r[1] in "bBdDgGsS"]
     assert writable == []
@@ -81,36 +87,36 @@ def test_no_writable_globals_and_prefixed_symbols(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("name", ALL)
 def test_sil_double_matches_simulation(name: str) -> None:
-    rep = codegen.sil_check(_design(name))
+    rep = sil_check(_design(name))
     assert rep.passed, rep.summary()
-    assert rep.rel_u <= codegen.SIL_TOL_DOUBLE and rep.rel_x <= codegen.SIL_TOL_DOUBLE
-    assert max(rep.random_err.values()) <= codegen.RANDOM_TOL_DOUBLE
+    assert rep.rel_u <= sil.SIL_TOL_DOUBLE and rep.rel_x <= sil.SIL_TOL_DOUBLE
+    assert max(rep.random_err.values()) <= sil.RANDOM_TOL_DOUBLE
     assert rep.samples == round(0.05 / TS) + 1
 
 
 def test_sil_double_full_horizon_paper_qismc() -> None:
     d = load_design(DESIGNS / "paper-qismc.toml", [f"simulation.ts={TS}"])
-    rep = codegen.sil_check(d)
+    rep = sil_check(d)
     assert rep.passed and rep.samples == 20001, rep.summary()
-    for key in codegen.KEYS:  # metrics of the C loop equal the simulation's
-        assert rep.metric_rel[key] <= codegen.SIL_TOL_DOUBLE
+    for key in KEYS:  # metrics of the C loop equal the simulation's
+        assert rep.metric_rel[key] <= sil.SIL_TOL_DOUBLE
 
 
 @pytest.mark.parametrize("name", ["paper-qismc", "paper-smc"])
 def test_sil_float(name: str) -> None:
-    rep = codegen.sil_check(_design(name), real="float")
+    rep = sil_check(_design(name), real="float")
     assert rep.passed, rep.summary()
     assert rep.scenario.startswith("smooth")
-    assert rep.rel_u <= codegen.SIL_TOL_FLOAT and rep.rel_x <= codegen.SIL_TOL_FLOAT
-    assert all(v <= codegen.METRIC_RTOL_FLOAT or k in rep.floor for k, v in rep.metric_rel.items())
+    assert rep.rel_u <= sil.SIL_TOL_FLOAT and rep.rel_x <= sil.SIL_TOL_FLOAT
+    assert all(v <= sil.METRIC_RTOL_FLOAT or k in rep.floor for k, v in rep.metric_rel.items())
     assert set(rep.floor) <= {"steady_state_error", "max_overshoot", "settling_time"}
 
 
 def test_euler_step_is_forward_euler_of_the_derivative(tmp_path: Path) -> None:
     d = _design("paper-qismc", ["controller.integration='euler'"])
-    res = codegen.export(d, tmp_path)
+    res = export_files(d, tmp_path)
     assert res.integration == "euler"
-    c = codegen.CompiledExport(res)
+    c = CompiledExport(res)
     ct = closed_loop(d).controller
     rng = np.random.default_rng(1)
     for _ in range(20):
@@ -118,7 +124,7 @@ def test_euler_step_is_forward_euler_of_the_derivative(tmp_path: Path) -> None:
         z = ct.init(x) + rng.uniform(-1, 1)
         st, u = c.State(z=z, ready=1), ctypes.c_double()
         assert c.step_fn(ctypes.byref(st), (ctypes.c_double * 4)(*x), ctypes.byref(u)) == 0
-        zdot = float(ct.function("derivative")(x, z, ct.params.values))
+        zdot = float(ct.derivative_function(x, z, ct.params.values))
         assert st.z == pytest.approx(z + TS * zdot, rel=EULER_RTOL)
 
 
@@ -126,7 +132,7 @@ def _sanitizer_flags(tmp: Path) -> list[str]:
     flags = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g"]
     probe = tmp / "probe.c"
     probe.write_text("int main(void) { return 0; }\n")
-    proc = subprocess.run([codegen.compiler(), *flags, str(probe), "-o", str(tmp / "probe")], capture_output=True)
+    proc = subprocess.run([compiler(), *flags, str(probe), "-o", str(tmp / "probe")], capture_output=True)
     if proc.returncode != 0 or subprocess.run([str(tmp / "probe")], capture_output=True).returncode != 0:
         pytest.skip("the C compiler cannot build or run -fsanitize=address,undefined programs here")
     return flags
@@ -135,10 +141,10 @@ def _sanitizer_flags(tmp: Path) -> list[str]:
 @pytest.mark.parametrize(("name", "real"), [("paper-qismc", "double"), ("paper-smc", "float")])
 def test_harness_under_sanitizers(tmp_path: Path, name: str, real: str) -> None:
     flags = _sanitizer_flags(tmp_path)
-    res = codegen.export(_design(name), tmp_path / "out", real=real)
+    res = export_files(_design(name), tmp_path / "out", real=real)
     exe = tmp_path / "harness"
     src = [str(res.files["main"]), str(res.files["source"])]
-    subprocess.run([codegen.compiler(), *codegen.STRICT_FLAGS, *flags, *src, "-lm", "-o", str(exe)], check=True)
+    subprocess.run([compiler(), *STRICT_FLAGS, *flags, *src, "-lm", "-o", str(exe)], check=True)
     proc = subprocess.run([str(exe)], capture_output=True, text=True, env={"ASAN_OPTIONS": "detect_leaks=1"})
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stderr == ""
@@ -168,7 +174,7 @@ def test_continuous_design_needs_ts(tmp_path: Path, capsys) -> None:
 
 def test_bad_real_type(tmp_path: Path) -> None:
     with pytest.raises(HgdctlError, match="--real 'half': use double or float"):
-        codegen.export(_design("paper-qismc"), tmp_path, real="half")
+        export_files(_design("paper-qismc"), tmp_path, real="half")
 
 
 def test_cli_export_check(tmp_path: Path, capsys) -> None:
@@ -194,8 +200,8 @@ def test_bench_hand_written_agrees(capsys) -> None:
     import argparse
 
     top = argparse.ArgumentParser()
-    codegen.register_bench(top.add_subparsers())
-    args = top.parse_args(["export", str(DESIGNS / "paper-qismc.toml"), "--calls", "20000"])
+    bench.register(top.add_subparsers())
+    args = top.parse_args(["bench", "export", str(DESIGNS / "paper-qismc.toml"), "--calls", "20000"])
     assert args.handler(args) == 0
     out = capsys.readouterr().out
     figures = dict(re.findall(r"^(.+?)\s{2,}(\S+)$", out, flags=re.M))
@@ -210,10 +216,10 @@ def test_every_design_compiles_strictly_with_gcc_and_clang(tmp_path: Path, cc: s
         pytest.skip(f"{cc} is not installed (Debian: apt-get install {cc})")
     for name in ALL:
         out = tmp_path / f"{name}-{real}"
-        res = codegen.export(_design(name), out, real=real)
+        res = export_files(_design(name), out, real=real)
         for key in ("source", "main"):
             obj = out / f"{key}.o"
             proc = subprocess.run(
-                [cc, *codegen.STRICT_FLAGS, "-c", str(res.files[key]), "-o", str(obj)], capture_output=True, text=True
+                [cc, *STRICT_FLAGS, "-c", str(res.files[key]), "-o", str(obj)], capture_output=True, text=True
             )
             assert proc.returncode == 0 and proc.stderr == "", (cc, name, real, key, proc.stderr)

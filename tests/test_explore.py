@@ -25,9 +25,9 @@ from hgdctl.app import plotting
 from hgdctl.app.cli import main
 from hgdctl.app.explore import Comparison, Explorer, explore, lqr_variant, mu_variant, place_variant
 from hgdctl.app.widgets import LayerPanel, U0Panel
+from hgdctl.config.build import simulate
 from hgdctl.config.design import DesignError, load_design
 from hgdctl.core.errors import HgdctlError
-from hgdctl.sim.closedloop import simulate
 from hgdctl.sim.metrics import KEYS, regulation_metrics
 
 DESIGNS = Path(__file__).resolve().parent.parent / "designs"

@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 
 from hgdctl.app.cli import main
-from hgdctl.campaigns.runner import campaign, draw, run_sample
+from hgdctl.campaigns.runner import run_sample
 from hgdctl.campaigns.store import COLUMNS, DATABASE, DRAWN
+from hgdctl.config.build import closed_loop
+from hgdctl.config.campaigning import campaign, draw
 from hgdctl.config.design import load_design
-from hgdctl.sim.closedloop import closed_loop
 from hgdctl.sim.metrics import KEYS, metrics
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -210,7 +211,7 @@ def test_sample_run_matches_the_design_with_those_values():
         ],
     )
     s = draw(design, 3, 2)
-    row = run_sample(design, closed_loop(design), s)
+    row = run_sample(closed_loop(design), s)
     direct = design.replace(
         [
             "plant.uncertainty=true",
@@ -242,7 +243,7 @@ def test_per_row_delta_a_scales_are_drawn_and_applied():
     for i, r in enumerate(s.row_scale):
         assert rows[2 * i] <= r <= rows[2 * i + 1]
     assert s.row_scale[2] == 0.5
-    row = run_sample(design, closed_loop(design), s)
+    row = run_sample(closed_loop(design), s)
     direct = design.replace(
         [
             "plant.uncertainty=true",

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from hgdctl.config.design import DesignError, NominalSpec, PlantSpec
 from hgdctl.control.nominal import design_nominal, mu_gain
+from hgdctl.control.spec import NominalSpec
+from hgdctl.core.errors import DesignError
 from hgdctl.model.plant import Plant
+from hgdctl.model.spec import PlantSpec
 
 #: Relative tolerance on the paper's printed eigenvalues (3-4 printed digits).
 PRINTED_RTOL = 2e-3

@@ -8,9 +8,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hgdctl.config.design import PlantSpec
 from hgdctl.model import params as P
 from hgdctl.model.plant import Plant, backlash_angle, karnopp, spring_torque
+from hgdctl.model.spec import PlantSpec
 
 #: Relative tolerance on closed-form coefficient formulas (exact arithmetic otherwise).
 FORMULA_RTOL = 1e-12

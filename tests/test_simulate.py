@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from hgdctl.config.build import closed_loop
 from hgdctl.config.design import Design, load_design
-from hgdctl.sim.closedloop import AUTO_STABILITY_RATIO, AUTO_STEP_RATIO, RK4_REAL_LIMIT, CoarseStepWarning, closed_loop
+from hgdctl.sim.closedloop import AUTO_STABILITY_RATIO, AUTO_STEP_RATIO, RK4_REAL_LIMIT, CoarseStepWarning
 from hgdctl.sim.metrics import metrics
 
 LINEAR = ["plant.friction=false", 'plant.backlash="none"', "plant.uncertainty=false"]
@@ -107,10 +108,10 @@ def test_casadi_sdot_equals_paper_38_at_random_points() -> None:
     x, z = ct.x, ct.z
     t = ct.terms
     # Differentiate s along the true (uncertain, nonlinear) flow.
-    xdot = ca.substitute(pl.terms.xdot, ca.vertcat(pl.x, pl.u, pl.dphi), ca.vertcat(x, t.u, 0))
+    xdot = ca.substitute(pl.terms.xdot, ca.vertcat(pl.x, pl.u, pl.d), ca.vertcat(x, t.u, 0))
     sdot = ca.jtimes(t.s, ca.vertcat(x, z), ca.vertcat(xdot, t.zdot))
     # (38): x' [Delta f + Delta g u] + b u1 with Delta f = Delta A x + torques, Delta g = Delta B.
-    sub = lambda e: ca.substitute(e, ca.vertcat(pl.x, pl.u, pl.dphi), ca.vertcat(x, t.u, 0))  # noqa: E731
+    sub = lambda e: ca.substitute(e, ca.vertcat(pl.x, pl.u, pl.d), ca.vertcat(x, t.u, 0))  # noqa: E731
     eq38 = ca.dot(x, sub(pl.terms.delta_a + pl.terms.torques) + sub(pl.terms.delta_b) * t.u) + t.b * t.u1
     f = ca.Function("f", [x, z, pl.params.sym, ct.params.sym], [sdot, eq38])
     rng = np.random.default_rng(1)

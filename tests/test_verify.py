@@ -11,10 +11,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hgdctl.analysis.verify import CONDITION_IDS, Bound, Gains, Model, check, suggest, verify
+from hgdctl.analysis.verify import CONDITION_IDS, Bound, Gains, Model, check
 from hgdctl.app.cli import main
+from hgdctl.config.build import closed_loop
 from hgdctl.config.design import load_design
-from hgdctl.sim.closedloop import closed_loop
+from hgdctl.config.verifying import suggest, verify
 
 DESIGNS = Path(__file__).resolve().parent.parent / "designs"
 PAPER = DESIGNS / "paper-qismc.toml"

@@ -21,7 +21,6 @@ function of r whose maximum over [0, R] is found exactly from its critical point
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -30,13 +29,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from hgdctl.config.design import Design, DesignError, load_design, to_toml
+from hgdctl.control.controller import Controller
+from hgdctl.control.laws import Qismc
 from hgdctl.core.errors import HgdctlError
-from hgdctl.core.output import atomic_write, json_text
-from hgdctl.model.plant import spring_torque
+from hgdctl.model.base import PlantModel
 
-#: Default safety factor of `suggest`: every suggested gain is this times its smallest admissible value.
-SAFETY = 1.2
 #: Relative slack allowed between a sampled value and its certified bound (floating-point rounding).
 SOUNDNESS_RTOL = 1e-9
 #: With Delta g = 0 the strict zeta0, zeta1 > 0 of Assumption 2 have no smallest value; `suggest`
@@ -106,6 +103,9 @@ class Condition:
     method: str
     text: str
     """The condition as the paper states it, and what was found."""
+    quantities: dict[str, float] = field(default_factory=dict)
+    """The numbers the verdict rests on (for (31): ``gamma_min``, ``gamma_max``; for the gain conditions the
+    gain and its smallest admissible value), as numbers rather than text."""
 
 
 @dataclass(frozen=True)
@@ -308,6 +308,7 @@ def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]
                 "exact: maximum of a polynomial in ||x|| over [0, R] at its critical points",
                 f"{name} >= epsilon (zeta1 ||x||^2 + zeta0 ||x|| + sigma) / sigma: {name} = {gain:g}, "
                 f"needs {need:.6g} at ||x|| = {r_n:.6g}",
+                {name: gain, f"{name}_min": need},
             )
         )
     out.append(
@@ -336,6 +337,7 @@ def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]
             "exact: maximum of a polynomial in ||x|| over [0, R] at its critical points, with the bounds above",
             f"eta1 >= (sigma delta)^-1 [xi0 + zeta0 beta0 + (xi1 + zeta0 beta1 + zeta1 beta0) ||x|| + zeta1 beta1 "
             f"||x||^2]: eta1 = {k.eta1:g}, needs {need36:.6g} at ||x|| = {r36:.6g}",
+            {"eta1": k.eta1, "eta1_min": need36},
         )
     )
 
@@ -354,6 +356,7 @@ def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]
             "exact: Gamma of (26) at its extremes over ||x|| <= R (Delta g = c g)",
             f"0 < Gamma <= 1: Gamma in [{gmin:.6g}, {gmax:.6g}]; Gamma <= 1 means x'(g + Delta g) >= 0, which no "
             "gain of b(x) can give where x'g < 0 (the paper's (28) holds only for x'g >= 0)",
+            {"gamma_min": gmin, "gamma_max": gmax},
         )
     )
     out.sort(key=lambda c: CONDITION_IDS.index(c.id))
@@ -363,204 +366,163 @@ def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]
     return b, out
 
 
-# -- from a design ---------------------------------------------------------------------
-def _region(design: Design, echo: Any = None) -> Region:
-    v, src = design.verify, design.source
-    if v.box:
-        if min(v.box) <= 0:
-            raise DesignError(src, "verify.box", "every half-width must be > 0")
-        return Region("box", float(np.linalg.norm(v.box)), tuple(v.box), "verify.box")
-    if v.radius > 0:
-        return Region("radius", v.radius, (), "verify.radius")
-    from hgdctl.sim.closedloop import simulate
-
-    result = simulate(design)
-    if result.status != "ok":
-        raise VerifyError(f"{src}: verify.radius: the simulated run {result.status}; set verify.radius > 0 explicitly")
-    R = float(np.max(np.linalg.norm(result.states, axis=0)))
-    if not R > 0:
-        raise VerifyError(f"{src}: verify.radius: the simulated run stays at x = 0; set verify.radius > 0")
-    return Region("radius", R, (), f"largest ||x|| of the simulated run (logged every {result.log_period:g} s)")
-
-
-def _state_limits(region: Region) -> np.ndarray:
+# -- from a plant and a controller -----------------------------------------------------
+def state_limits(region: Region, n: int) -> np.ndarray:
     """Largest |x_i| in the region, per state."""
-    return np.array(region.box) if region.kind == "box" else np.full(4, region.radius)
+    return np.array(region.box) if region.kind == "box" else np.full(n, region.radius)
 
 
-def _xi0(plant: Any, region: Region) -> Bound:
-    """Certified sup over the region of ||friction + spring-correction accelerations||."""
-    spec, pv = plant.spec, plant.params.value
-    lim = _state_limits(region)
-    ks = pv("K_s").ravel()
-    scale = float(pv("friction_scale").ravel()[0])
-    ratio = float(pv("static_ratio").ravel()[0])
-
-    def coulomb_max(coef: np.ndarray, qmax: float) -> float:
-        # |Karnopp friction| <= f_s = ratio * |f_c(q)| in every branch; max of |quadratic| over [-qmax, qmax].
-        poly = np.polynomial.Polynomial(coef[::-1])  # coef = [s1, s2, s3] of s1 q^2 + s2 q + s3
-        cands = [-qmax, qmax] + [float(r) for r in poly.deriv().roots() if abs(r) <= qmax]
-        return ratio * scale * max(abs(float(poly(c))) for c in cands)
-
-    f_m = coulomb_max(pv("motor_friction").ravel(), lim[0])
-    f_l = coulomb_max(pv("load_friction").ravel(), lim[2])
-    inv_r = 1.0 / plant.r
-    theta_max = math.hypot(inv_r, 1.0) * region.radius if region.kind == "radius" else lim[0] * inv_r + lim[2]
-    gap = 0.0
-    if spec.backlash != "none":
-        gap = float(pv("backlash_width").ravel()[0]) + spec.dphi_amplitude
-    # t_nl = [T_s(th_eff) - K1 th_eff] + K1 (th_eff - th), |th_eff - th| <= j + dphi_max, |th_eff| <= a_max.
-    a_max = theta_max + gap
-    t_break = pv("T_break").ravel()
-    a = ca.SX.sym("a")
-    excess = ca.Function("excess", [a], [spring_torque(a, ca.DM(ks), ca.DM(t_break), spec.stiffness) - ks[0] * a])
-    th1 = t_break[0] / ks[0]
-    th2 = th1 + (t_break[1] - t_break[0]) / ks[1]
-    cands = [c for c in (0.0, th1, th2, a_max) if c <= a_max]
-    t_nl = max(abs(float(excess(c))) for c in cands) + ks[0] * gap
-    coupling = float(getattr(plant, "_motor_coupling", 1.0))
-    row_m = (f_m + coupling * t_nl) * float(pv("inv_J_m").ravel()[0])
-    row_l = (t_nl + f_l) * float(pv("inv_J_l").ravel()[0])
-    value = math.hypot(row_m, row_l)
-    return Bound(
-        value,
-        (
-            "analytic: |Karnopp friction| <= f_s(q) max over |q| in the region, |spring correction| <= "
-            "max|T_s(a) - K1 a| (catalog breakpoints, |a| <= |theta|max + j + dphi_max) + K1 (j + dphi_max), "
-            f"divided by J (motor {row_m:.4g}, load {row_l:.4g} rad/s^2)"
-        ),
-    )
-
-
-def _sample_points(region: Region, n: int, rng: np.random.Generator) -> np.ndarray:
-    """Points of the region (4, n): uniform in the ball or box, a quarter of them at rest (sticking)."""
+def sample_points(
+    region: Region, n: int, count: int, rng: np.random.Generator, at_rest: tuple[int, ...] = ()
+) -> np.ndarray:
+    """Points of the region (n, count): uniform in the ball or box, a quarter of them with the ``at_rest``
+    (velocity) states 0 (sticking)."""
     if region.kind == "box":
-        x = rng.uniform(-1, 1, (4, n)) * np.array(region.box)[:, None]
+        x = rng.uniform(-1, 1, (n, count)) * np.array(region.box)[:, None]
     else:
-        d = rng.standard_normal((4, n))
-        x = d / np.linalg.norm(d, axis=0) * region.radius * rng.uniform(0, 1, n) ** 0.25
-    x[[1, 3], : n // 4] = 0.0
+        d = rng.standard_normal((n, count))
+        x = d / np.linalg.norm(d, axis=0) * region.radius * rng.uniform(0, 1, count) ** (1.0 / n)
+    if at_rest:
+        x[list(at_rest), : count // 4] = 0.0
     return x
 
 
-def _gains(design: Design) -> Gains:
-    c, v = design.controller, design.verify
-    return Gains(c.sigma, c.zeta0, c.zeta1, c.lambda0, c.lambda1, c.eta0, c.eta1, v.epsilon1, v.epsilon2)
+def gains_of(law: Qismc, epsilon1: float, epsilon2: float) -> Gains:
+    """The gains the conditions need: the law's and the approach rates epsilon1, epsilon2."""
+    return Gains(law.sigma, law.zeta0, law.zeta1, law.lambda0, law.lambda1, law.eta0, law.eta1, epsilon1, epsilon2)
 
 
-def _validate(design: Design) -> None:
-    src, c = design.source, design.controller
-    if c.kind != "qismc":
-        applies = (
-            "for SMC and ISMC only the uncertainty bounds of Assumptions 1-3 apply; (31) and (33)-(36) belong "
-            "to the QISMC law (32)"
-            if c.kind in ("smc", "ismc")
-            else "there is no sliding layer to verify"
-        )
-        raise DesignError(
-            src,
-            "controller.kind",
-            f"verify checks the QISMC conditions only, got {c.kind!r} ({applies}); use --set controller.kind=qismc",
-        )
-    for key in ("zeta0", "zeta1"):
-        if getattr(c, key) < 0:
-            raise DesignError(src, f"controller.{key}", "must be >= 0 so that b(x) >= sigma > 0, (19)")
-    if design.verify.samples < 1:
-        raise DesignError(src, "verify.samples", "must be >= 1")
-
-
-def verify(design: Design) -> VerifyReport:
-    """Derive the bounds and check A1-A3, (31), (33)-(36) of a QISMC design over its region.
+def verify_loop(
+    plant: PlantModel,
+    controller: Controller,
+    region: Region,
+    epsilon1: float = 1.0,
+    epsilon2: float = 1.0,
+    samples: int = 2000,
+    name: str = "",
+    digest: str = "",
+    source: str = "<model>",
+    disturbance_amplitude: float = 0.0,
+    notes: tuple[str, ...] = (),
+) -> VerifyReport:
+    """Derive the bounds and check A1-A3, (31), (33)-(36) of a QISMC controller on a plant over a region.
 
     Parameters
     ----------
-    design : Design
-        A QISMC design; ``[verify]`` gives the region (``radius`` or ``box``, radius 0 meaning
-        the largest ||x|| of the design's simulated run) and epsilon1, epsilon2.
-
-    Returns
-    -------
-    VerifyReport
-
-    Raises
-    ------
-    DesignError, VerifyError
-        Bad input: not QISMC, negative zeta, an empty region, a non-finite bound.
+    plant : PlantModel
+        The plant; its nominal (A, B) is the controller's model, its ``nonlinear_bound`` gives xi0.
+    controller : Controller
+        A controller with a `Qismc` law.
+    region : Region
+        Ball or box of the state space.
+    epsilon1, epsilon2 : float
+        Approach rates of (33), (35).
+    samples : int
+        Points that confirm the bounds on the real expressions.
+    disturbance_amplitude : float
+        Largest |d| of the plant's disturbance input, for the sample points.
     """
     t0 = time.perf_counter()
-    _validate(design)
+    law = controller.law
+    if not isinstance(law, Qismc):
+        raise VerifyError(f"{source}: controller.kind: verify checks the QISMC conditions only, got {law.kind!r}")
+    if law.zeta0 < 0 or law.zeta1 < 0:
+        raise VerifyError(f"{source}: controller.zeta0, zeta1: must be >= 0 so that b(x) >= sigma > 0, (19)")
     try:
         with np.errstate(all="ignore"):
-            return _verify(design, t0)
+            return _verify(
+                plant,
+                controller,
+                region,
+                gains_of(law, epsilon1, epsilon2),
+                samples,
+                name,
+                digest,
+                source,
+                disturbance_amplitude,
+                notes,
+                t0,
+            )
     except (OverflowError, ZeroDivisionError) as exc:
-        raise VerifyError(f"{design.source}: verify: a bound is not finite ({exc}); reduce the region") from None
+        raise VerifyError(f"{source}: verify: a bound is not finite ({exc}); reduce the region") from None
 
 
-def _verify(design: Design, t0: float) -> VerifyReport:
-    from hgdctl.sim.closedloop import closed_loop
-
-    region = _region(design)
-    cl = closed_loop(design)
-    plant, ctrl = cl.plant, cl.controller
+def _verify(
+    plant: PlantModel,
+    ctrl: Controller,
+    region: Region,
+    gains: Gains,
+    samples: int,
+    name: str,
+    digest: str,
+    source: str,
+    amplitude: float,
+    extra_notes: tuple[str, ...],
+    t0: float,
+) -> VerifyReport:
+    n = plant.n
     pp, pc = plant.params.values, ctrl.params.values
-    x, u, dphi, terms = plant.x, plant.u, plant.dphi, plant.terms
+    x, u, d, terms = plant.x, plant.u, plant.d, plant.terms
     lin = ca.Function(
         "lin",
-        [x, u, dphi, plant.params.sym],
+        [x, u, d, plant.params.sym],
         [ca.jacobian(terms.nominal, x), ca.jacobian(terms.nominal, u), ca.jacobian(terms.delta_a, x), terms.delta_b],
     )
-    for name, expr in (("delta_a", terms.delta_a), ("u0", ctrl.terms.u0)):
-        var = x if name == "delta_a" else ctrl.x
+    for what, expr, var in (("delta_a", terms.delta_a, x), ("u0", ctrl.terms.u0, ctrl.x)):
         if ca.depends_on(ca.jacobian(expr, var), var):
-            raise VerifyError(f"{design.source}: {name} is not linear in x; the closed-form bounds need it")
-    zero = np.zeros(4)
-    A, g, dA, dg = (np.array(v) for v in lin(zero, 0.0, 0.0, pp))
+            raise VerifyError(f"{source}: {what} is not linear in x; the closed-form bounds need it")
+    zero = np.zeros(n)
+    A, g, dA, dg = (np.array(v) for v in lin(zero, np.zeros(plant.m), np.zeros(plant.nd), pp))
     K = -np.array(ca.Function("K", [ctrl.x, ctrl.params.sym], [ca.jacobian(ctrl.terms.u0, ctrl.x)])(zero, pc))
-    model = Model(A=A, g=g.ravel(), dA=dA, dg=dg.ravel(), K=K.ravel(), xi0=_xi0(plant, region))
+    xi0_value, xi0_method = plant.nonlinear_bound(state_limits(region, n), region.radius, region.kind == "box")
+    model = Model(A=A, g=g.ravel(), dA=dA, dg=dg.ravel(), K=K.ravel(), xi0=Bound(xi0_value, xi0_method))
     if not math.isfinite(model.xi0.value):
-        raise VerifyError(
-            f"{design.source}: verify: xi0 is not finite over ||x|| <= {region.radius:g}; reduce the region"
-        )
-    bounds, conds = check(model, _gains(design), region.radius)
+        raise VerifyError(f"{source}: verify: xi0 is not finite over ||x|| <= {region.radius:g}; reduce the region")
+    bounds, conds = check(model, gains, region.radius)
     for b in asdict(bounds).values():
         if not math.isfinite(b["value"]):
-            raise VerifyError(f"{design.source}: a bound is not finite ({b['method']}); reduce the region")
+            raise VerifyError(f"{source}: a bound is not finite ({b['method']}); reduce the region")
 
-    notes = [_confirm(design, cl, region, bounds, conds)]
+    notes = [_confirm(plant, ctrl, region, bounds, conds, gains, samples, amplitude)]
     if region.kind == "box":
         notes.append(f"box region: the conditions are checked for ||x|| up to the box corner {region.radius:.6g}")
-    if design.plant.u_max > 0:
-        notes.append("plant.u_max > 0: the voltage limit is not an uncertainty of the form (15); it is not covered")
+    notes += list(extra_notes)
     reaching_ids = ("33", "34", "35", "36")
     a2 = next(c for c in conds if c.id == "A2")
-    a2_bound = a2.min_gain is not None and design.controller.zeta0 >= a2.min_gain["zeta0"]
+    a2_bound = a2.min_gain is not None and gains.zeta0 >= a2.min_gain["zeta0"]
     reaching = a2_bound and all(c.holds for c in conds if c.id in reaching_ids)
     return VerifyReport(
-        design=design.name,
-        digest=design.digest(),
+        design=name,
+        digest=digest,
         region=region,
         bounds=bounds,
         conditions=conds,
         all_hold=all(c.holds for c in conds),
         reaching=reaching,
-        gains=asdict(_gains(design)),
+        gains=asdict(gains),
         notes=notes,
         elapsed=time.perf_counter() - t0,
     )
 
 
-def _confirm(design: Design, cl: Any, region: Region, bounds: Bounds, conds: list[Condition]) -> str:
+def _confirm(
+    plant: PlantModel,
+    ctrl: Controller,
+    region: Region,
+    bounds: Bounds,
+    conds: list[Condition],
+    gains: Gains,
+    count: int,
+    amplitude: float,
+) -> str:
     """Evaluate the real expressions on sample points: every sample must respect its bound."""
-    plant, ctrl = cl.plant, cl.controller
-    n = design.verify.samples
     rng = np.random.default_rng(SAMPLE_SEED)
-    xs = _sample_points(region, n, rng)
-    amp = design.plant.dphi_amplitude if design.plant.backlash != "none" else 0.0
-    us = rng.uniform(-1, 1, n) * (bounds.beta1.value * region.radius + 1.0)
-    ds = rng.uniform(-1, 1, n) * amp
+    xs = sample_points(region, plant.n, count, rng, plant.velocity_states)
+    us = rng.uniform(-1, 1, (plant.m, count)) * (bounds.beta1.value * region.radius + 1.0)
+    ds = rng.uniform(-1, 1, (plant.nd, count)) * amplitude
     t = plant.terms
-    df = ca.Function("df", [plant.x, plant.u, plant.dphi, plant.params.sym], [ca.norm_2(t.delta_a + t.torques)])
-    vals = np.array(df.map(n)(xs, us[None, :], ds[None, :], plant.params.values)).ravel()
+    df = ca.Function("df", [plant.x, plant.u, plant.d, plant.params.sym], [ca.norm_2(t.delta_a + t.torques)])
+    vals = np.array(df.map(count)(xs, us, ds, plant.params.values)).ravel()
     nx = np.linalg.norm(xs, axis=0)
     bound = bounds.xi1.value * nx + bounds.xi0.value
     ratio = vals / bound if bounds.xi0.value > 0 else np.where(bound > 0, vals / np.maximum(bound, 1e-300), 0.0)
@@ -580,125 +542,12 @@ def _confirm(design: Design, cl: Any, region: Region, bounds: Bounds, conds: lis
     worst = next(c for c in conds if c.id == "31").worst_case.get("x")
     pts = xs if worst is None else np.column_stack([xs, worst])
     gv = np.array(gam.map(pts.shape[1])(pts, ctrl.params.values)).ravel()
-    lo, hi = _gamma_extremes(g, dg, _gains(design), region.radius)[::2]
+    lo, hi = _gamma_extremes(g, dg, gains, region.radius)[::2]
     tol = SOUNDNESS_RTOL * max(1.0, hi)
     if gv.min() < lo - tol or gv.max() > hi + tol:
         raise VerifyError(f"internal: sampled Gamma in [{gv.min():.6g}, {gv.max():.6g}] outside [{lo:.6g}, {hi:.6g}]")
     return (
-        f"confirmed on {n} sample points (seed {SAMPLE_SEED}) with the simulator's expressions: "
+        f"confirmed on {count} sample points (seed {SAMPLE_SEED}) with the simulator's expressions: "
         f"max ||Delta f|| / (xi1 ||x|| + xi0) = {ratio.max():.3g}; sampled Gamma in [{gv.min():.4g}, "
         f"{gv.max():.4g}]"
     )
-
-
-def suggest(design: Design, safety: float = SAFETY, report: VerifyReport | None = None) -> Design:
-    """Return the design with the smallest admissible QISMC gains times ``safety``, over the same region.
-
-    zeta0 = safety ||Delta g|| (or ZETA_FLOOR ||g|| when Delta g = 0, since zeta0 > 0 is strict),
-    zeta1 = ZETA_FLOOR ||g|| / R (strictly positive, nearly zero: zeta1 raises (33), (35), (36) by R^2),
-    then lambda0, eta0, eta1 = safety times the minima of (33), (35), (36) with these zeta, and
-    lambda1 = max(lambda1, 0). The region is frozen into ``verify.radius`` (or kept as the box).
-    """
-    if not (math.isfinite(safety) and safety >= 1.0):
-        raise HgdctlError(f"--safety: must be >= 1, got {safety!r}")
-    rep = report or verify(design)
-    R = rep.region.radius
-    gn = float(np.linalg.norm(np.array(_model_g(design))))
-    dgn = rep.bounds.zeta0.value
-    zeta0 = safety * dgn if dgn > 0 else ZETA_FLOOR * gn
-    zeta1 = ZETA_FLOOR * gn / R
-    c = design.controller
-    tmp = design.replace(
-        {"controller.zeta0": zeta0, "controller.zeta1": zeta1, "verify.radius": R}
-        if rep.region.kind == "radius"
-        else {"controller.zeta0": zeta0, "controller.zeta1": zeta1}
-    )
-    # The minima of (33), (35), (36) depend on zeta: read them from the check with the new zeta.
-    again = verify(tmp)
-    mins = {name: v for c in again.conditions if c.id in ("33", "35", "36") for name, v in c.min_gain.items()}
-    over = {f"controller.{name}": safety * v for name, v in mins.items()}
-    over["controller.lambda1"] = max(c.lambda1, 0.0)
-    over["description"] = (
-        f"{design.description} Gains suggested by hgdctl verify (safety {safety:g}) over ||x|| <= {R:.6g}."
-    ).strip()
-    return tmp.replace(over)
-
-
-def _model_g(design: Design) -> np.ndarray:
-    from hgdctl.sim.closedloop import closed_loop
-
-    return closed_loop(design).plant.B.ravel()
-
-
-# -- command line ----------------------------------------------------------------------
-def format_report(rep: VerifyReport) -> str:
-    """Return the report as readable text: region, bounds, the conditions table, notes."""
-    r = rep.region
-    lines = [
-        f"{rep.design}: QISMC gain verification over "
-        + (
-            f"||x|| <= {r.radius:.6g} ({r.source})"
-            if r.kind == "radius"
-            else f"the box |x_i| <= {list(r.box)} (||x|| <= {r.radius:.6g})"
-        ),
-        "",
-        "bounds:",
-    ]
-    for name, b in asdict(rep.bounds).items():
-        lines.append(f"  {name:6s} = {b['value']:<12.6g} {b['method']}")
-    lines += ["", "| id | holds | margin | worst case ||x|| | min gain | condition |", "|---|---|---|---|---|---|"]
-    for c in rep.conditions:
-        mg = ", ".join(f"{k} {v:.6g}" for k, v in c.min_gain.items()) if c.min_gain else "-"
-        lines.append(
-            f"| {c.id} | {'yes' if c.holds else 'NO'} | {c.margin:.6g} | {c.worst_case['norm_x']:.6g} "
-            f"| {mg} | {c.text} |"
-        )
-    lines += [""] + [f"note: {n}" for n in rep.notes]
-    verdict = (
-        "all conditions hold" if rep.all_hold else "violated: " + ", ".join(c.id for c in rep.conditions if not c.holds)
-    )
-    lines.append(
-        f"{verdict}; reaching law proven over the region: {'yes' if rep.reaching else 'no'} ({rep.elapsed:.2f} s)"
-    )
-    return "\n".join(lines)
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``verify``."""
-    from hgdctl.app.cli import add_design_arguments
-
-    p = sub.add_parser(
-        "verify",
-        help="check Assumptions 1-3 and the gain conditions (31), (33)-(36) of a QISMC design",
-        description=(
-            "Derive the uncertainty bounds xi, zeta, beta of DESIGN over its region ([verify] radius or box; "
-            "radius 0 = the largest ||x|| of the simulated run) and check Assumptions 1-3, (31), (33)-(36). "
-            "Exit 0 when all hold, 1 when any is violated, 2 on bad input."
-        ),
-    )
-    add_design_arguments(p)
-    p.add_argument("--json", metavar="FILE", help="write the report (bounds, region, conditions) as JSON")
-    p.add_argument("--suggest", metavar="FILE", help="write a design with the smallest admissible gains x --safety")
-    p.add_argument("--safety", type=float, default=SAFETY, help="safety factor of --suggest (default: %(default)s)")
-    p.set_defaults(handler=run_verify)
-
-
-def run_verify(args: argparse.Namespace) -> int:
-    """Handle ``hgdctl verify``."""
-    if args.suggest and not (math.isfinite(args.safety) and args.safety >= 1.0):
-        raise HgdctlError(f"--safety: must be >= 1, got {args.safety!r}")
-    design = load_design(args.design, args.overrides)
-    rep = verify(design)
-    print(format_report(rep))
-    suggested = suggest(design, args.safety, rep) if args.suggest else None
-    if args.json:
-        atomic_write(args.json, json_text(rep.to_dict()))
-    if suggested is not None:
-        atomic_write(args.suggest, to_toml(suggested))
-        c = suggested.controller
-        print(
-            f"suggested (safety {args.safety:g}): zeta0 = {c.zeta0:.6g}, zeta1 = {c.zeta1:.6g}, "
-            f"lambda0 = {c.lambda0:.6g}, lambda1 = {c.lambda1:g}, eta0 = {c.eta0:.6g}, eta1 = {c.eta1:.6g} "
-            f"-> {args.suggest}"
-        )
-    return 0 if rep.all_hold else 1

@@ -3,93 +3,27 @@
 ``bench sim`` times the paper's QISMC closed loop (0.2 s at dt = 1e-6 by default:
 200 000 RK4 steps) three ways: hgdctl's compiled run, `control.input_output_response`
 (RK45 at rtol 1e-8, the same CasADi right-hand side) and a plain hand-written C loop of
-the same RK4 and model (`HANDWRITTEN_C`). Other stages add ``bench export`` and
-``bench montecarlo``.
+the same RK4 and model (``templates/handwritten_loop.c.in``). ``bench export`` times the
+exported step against a hand-written C QISMC law (``templates/bench_export.c.in``);
+``bench montecarlo`` the campaign throughput against the hand-written loop on the same cores.
+The hand-written baselines live here, with the benchmarks, and nowhere else.
 """
 
 from __future__ import annotations
 
 import argparse
 import ctypes
-import importlib
+import subprocess
+import tempfile
 import time
+from pathlib import Path
+from string import Template
+from typing import Any
 
 import numpy as np
 
 from hgdctl.core.cbuild import build_library
-
-#: The paper's QISMC closed loop written by hand: paper coefficients (51), linear stiffness,
-#: dead-zone backlash of half-width j, Karnopp friction with the (52) polynomial on both
-#: inertias, Delta A = da A, Delta B = db B, u = -K x - [lambda0 s + (eta0 + eta1 |x|) tanh(s/eps)] / b(x).
-#: prm = [da, db, friction_scale, j, K0..K3, lambda0, eta0, eta1, eps, sigma].
-HANDWRITTEN_C = r"""
-#include <math.h>
-#define R_GEAR 80.0
-#define JM 6.82e-4
-#define JL 2.35e-2
-#define KS 5.4e5
-#define P21 9.897e6
-#define P22 69.9855
-#define P23 7.918e8
-#define P2U 148.188
-#define P41 2.8723e5
-#define P43 2.297e7
-#define S1 1.5738e-6
-#define S2 -3.7901e-4
-#define S3 0.0720
-#define SR 1.0388
-#define VST 1e-6
-
-static double karnopp(double v, double psi, double fc) {
-  double fs = SR * fc;
-  if (fabs(v) < VST) return fabs(psi) <= fs ? -psi : (psi > 0 ? -fs : fs);
-  return v > 0 ? -fc : (v < 0 ? fc : 0.0);
-}
-
-static void rhs(const double* w, const double* prm, double* f) {
-  const double x1 = w[0], x2 = w[1], x3 = w[2], x4 = w[3], z = w[4];
-  const double da = prm[0], db = prm[1], fsc = prm[2], j = prm[3];
-  double nx = sqrt(x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4 + 1e-300);
-  double s = 0.5 * (x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4) - z;
-  double xb = x2 * P2U;
-  double b = prm[12] + fabs(xb);
-  double u0 = -(prm[4] * x1 + prm[5] * x2 + prm[6] * x3 + prm[7] * x4);
-  double u1 = -(prm[8] * s + (prm[9] + prm[10] * nx) * tanh(s / prm[11])) / b;
-  double u = u0 + u1;
-  double ax2 = -P21 * x1 - P22 * x2 + P23 * x3, ax4 = P41 * x1 - P43 * x3;
-  double th = x1 / R_GEAR - x3, y = th;
-  double dz = y > j ? y - j : (y < -j ? y + j : 0.0);
-  double tnl = KS * (dz - th);
-  double am = (1 + da) * ax2 + (1 + db) * P2U * u - tnl / JM;
-  double al = (1 + da) * ax4 + tnl / JL;
-  double fm = karnopp(x2, JM * am, fsc * (S1 * x1 * x1 + S2 * x1 + S3));
-  double fl = karnopp(x4, JL * al, fsc * (S1 * x3 * x3 + S2 * x3 + S3));
-  f[0] = (1 + da) * x2;
-  f[1] = am + fm / JM;
-  f[2] = (1 + da) * x4;
-  f[3] = al + fl / JL;
-  f[4] = x1 * x2 + x2 * (ax2 + P2U * u) + x3 * x4 + x4 * ax4 - b * u1;
-  f[5] = u * u;
-  f[6] = (x1 / R_GEAR - x3) * (x1 / R_GEAR - x3);
-}
-
-int hw_run(const double* w0, const double* prm, long n, double h, double* out) {
-  double w[7], k1[7], k2[7], k3[7], k4[7], t[7];
-  for (int i = 0; i < 7; ++i) w[i] = w0[i];
-  for (long k = 0; k < n; ++k) {
-    rhs(w, prm, k1);
-    for (int i = 0; i < 7; ++i) t[i] = w[i] + 0.5 * h * k1[i];
-    rhs(t, prm, k2);
-    for (int i = 0; i < 7; ++i) t[i] = w[i] + 0.5 * h * k2[i];
-    rhs(t, prm, k3);
-    for (int i = 0; i < 7; ++i) t[i] = w[i] + h * k3[i];
-    rhs(t, prm, k4);
-    for (int i = 0; i < 7; ++i) w[i] += h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-  }
-  for (int i = 0; i < 7; ++i) out[i] = w[i];
-  return 0;
-}
-"""
+from hgdctl.core.templates import template
 
 _DBL = ctypes.POINTER(ctypes.c_double)
 #: Trajectories are compared at this time (s), before chaotic divergence sets in.
@@ -98,7 +32,7 @@ CHECK_TIME = 1e-3
 
 def handwritten_library() -> ctypes.CDLL:
     """Return the compiled hand-written C closed loop (``hw_run(w0, prm, n, h, out)``)."""
-    lib = build_library(HANDWRITTEN_C, "hgdhand")
+    lib = build_library(template("hgdctl.app", "handwritten_loop.c.in").template, "hgdhand")
     lib.hw_run.restype = ctypes.c_int
     lib.hw_run.argtypes = [_DBL, _DBL, ctypes.c_long, ctypes.c_double, _DBL]
     return lib
@@ -135,7 +69,7 @@ def bench_sim(args: argparse.Namespace) -> int:
     import control
 
     from hgdctl.app.reproduce import paper_design
-    from hgdctl.sim.closedloop import closed_loop
+    from hgdctl.config.build import closed_loop
 
     horizon, dt = args.horizon, args.dt
     design = paper_design("qismc").replace([f"simulation.horizon={horizon!r}", f"simulation.dt={dt!r}"])
@@ -194,8 +128,215 @@ def bench_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def bench_export(args: argparse.Namespace) -> int:
+    """ns per exported step call: the generated C in a tight loop, a hand-written C law, and Python."""
+    from hgdctl.config.design import load_design
+
+    design = load_design(args.design, args.overrides)
+    ts = args.ts if args.ts is not None else (design.simulation.ts or 1e-5)
+    figures = bench_export_figures(design, ts=ts, calls=args.calls)
+    for key, value in figures.items():
+        print(f"{key:<28} {value:.4g}")
+    return 0
+
+
+def bench_export_figures(design: Any, ts: float = 1e-5, calls: int = 1_000_000) -> dict[str, float]:
+    """Return timing figures (ns per call) of the exported step; QISMC designs only."""
+    import timeit
+
+    from hgdctl.codegen.export import STRICT_FLAGS, CompiledExport, cc
+    from hgdctl.config.build import closed_loop
+    from hgdctl.config.exporting import export_design, export_files
+    from hgdctl.core.errors import DesignError
+
+    d = export_design(design, ts)
+    if d.controller.kind != "qismc":
+        raise DesignError(d.source, "controller.kind", "the hand-written reference is QISMC; bench a qismc design")
+    ct = closed_loop(d).controller
+    p = ct.params
+    with tempfile.TemporaryDirectory() as tmp:
+        exp = export_files(d, tmp)
+        name = d.name
+
+        def vec(v: np.ndarray) -> str:
+            return ", ".join(repr(float(a)) for a in np.asarray(v).reshape(-1, order="F"))
+
+        Bfull = closed_loop(d).plant.B.reshape(-1)
+        cs = d.controller
+        text = Template(
+            template("hgdctl.app", "bench_export.c.in")
+            .template.replace("${name}", name)
+            .replace("${NAME}", name.upper())
+        ).substitute(
+            K=vec(p.value("K")),
+            B=vec(Bfull),
+            Ad=vec(p.value("Ad")),
+            Bd=vec(p.value("Bd")),
+            sigma=repr(cs.sigma),
+            zeta0=repr(cs.zeta0),
+            zeta1=repr(cs.zeta1),
+            lambda0=repr(cs.lambda0),
+            lambda1=repr(cs.lambda1),
+            eta0=repr(cs.eta0),
+            eta1=repr(cs.eta1),
+            epsilon=repr(cs.epsilon),
+            ts=repr(d.simulation.ts),
+            x0=", ".join(repr(float(v)) for v in d.simulation.x0),
+        )
+        if d.controller.switching != "tanh" or d.controller.integration != "exact":
+            raise DesignError(d.source, "controller.switching", "the hand-written reference uses tanh and exact")
+        Path(tmp, "bench.c").write_text(text)
+        cc([*STRICT_FLAGS, "bench.c", f"{name}.c", "-lm", "-o", "bench"], "bench.c", cwd=Path(tmp))
+        proc = subprocess.run([str(Path(tmp, "bench")), str(calls)], capture_output=True, text=True, check=True)
+        vals = dict(line.split()[:2] for line in proc.stdout.splitlines())
+        compiled = CompiledExport(exp)
+    f = ct.step_function
+    x0, z0 = np.array(d.simulation.x0), ct.init(np.array(d.simulation.x0))
+    pv = p.values
+    n_py = 2000
+    t_casadi = min(timeit.repeat(lambda: f(x0, z0, pv), number=n_py, repeat=3)) / n_py
+    c = compiled
+    st, xr, u = c.State(), (c.real * 4)(*x0), c.real(0.0)
+    c.init_fn(ctypes.byref(st), xr)
+    t_ctypes = min(timeit.repeat(lambda: c.step_fn(ctypes.byref(st), xr, ctypes.byref(u)), number=n_py, repeat=3))
+    gen, hand = float(vals["generated_ns"]), float(vals["hand_ns"])
+    return {
+        "generated C step (ns)": gen,
+        "hand-written C step (ns)": hand,
+        "ratio generated/hand": gen / hand,
+        "hand vs generated rel diff": float(vals["rel_diff"]),
+        "CasADi Function call (ns)": 1e9 * t_casadi,
+        "C step via ctypes (ns)": 1e9 * t_ctypes / n_py,
+    }
+
+
+def bench_montecarlo(args: argparse.Namespace) -> int:
+    """Simulations per second of the paper's QISMC campaign (0.2 s, dt = 1e-6) on W cores, against a
+    hand-written C RK4 loop of the same model on the same cores, and the per-run cost through Dask."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from hgdctl.app.reproduce import paper_design
+    from hgdctl.campaigns.runner import Sample, _loop, draw, open_folder, run_local
+    from hgdctl.campaigns.store import CampaignError, export, read_runs
+    from hgdctl.config.campaigning import campaign_of
+
+    if args.n <= 0 or args.workers <= 0:
+        raise CampaignError("--n and --workers must be positive integers")
+    design = paper_design("qismc").replace([f"simulation.horizon={args.horizon!r}", f"simulation.dt={args.dt!r}"])
+    setup = campaign_of(design)
+    cl = _loop(setup)
+    cl.run(warn=False)  # generate + compile, or load from the cache
+    samples = [draw(setup, 0, i) for i in range(args.n)]
+    n_steps = round(args.horizon / args.dt)
+    print(
+        f"{design.name}: {args.n} runs of {args.horizon:g} s at dt = {args.dt:g} s ({n_steps} RK4 steps each), "
+        f"{args.workers} workers"
+    )
+
+    # Hand-written C: the same drawn plants, one ctypes call per run (the GIL is released), W threads.
+    hw = handwritten_library()
+    base = handwritten_parameters(cl)
+    friction = float(np.ravel(cl.plant.params.value("friction_scale"))[0])
+
+    def hand(s: Sample) -> None:
+        prm = base.copy()
+        prm[:4] = (s.uncertainty_scale, s.uncertainty_b_scale, friction * s.friction_scale, s.backlash_width)
+        x0 = np.array(s.x0)
+        w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
+        out = np.zeros(7)
+        hw.hw_run(w0.ctypes.data_as(_DBL), prm.ctypes.data_as(_DBL), n_steps, args.dt, out.ctypes.data_as(_DBL))
+
+    hand(samples[0])
+    t = time.perf_counter()
+    with ThreadPoolExecutor(args.workers) as pool:
+        list(pool.map(hand, samples))
+    t_hand = time.perf_counter() - t
+
+    # hgdctl: the campaign's own local backend (draw, run, metrics, SQLite commit per run).
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "local"
+        identity = {"digest": setup.digest, "seed": "0", "n": str(args.n), "design": design.name}
+        db = open_folder(out, identity, resume=False)
+        t = time.perf_counter()
+        run_local(setup, 0, list(range(args.n)), args.workers, None, db, None)
+        t_ours = time.perf_counter() - t
+        db.close()
+        t = time.perf_counter()
+        export(out, setup, 0)
+        t_export = time.perf_counter() - t
+        local_rows = read_runs(out)
+    rate_hand, rate_ours = args.n / t_hand, args.n / t_ours
+    print(f"hand-written C RK4 loop  : {rate_hand:7.2f} simulations/s  ({t_hand:.2f} s; final state only)")
+    print(f"hgdctl montecarlo, local : {rate_ours:7.2f} simulations/s  ({t_ours:.2f} s; logs, metrics, SQLite)")
+    print(f"throughput ratio         : {rate_ours / rate_hand:7.1%}  (target >= 75 %)")
+    print(f"exports (csv, json, md, png) once per campaign: {t_export:.2f} s")
+    if args.no_dask:
+        return 0
+    return _bench_dask(args, setup, local_rows, t_ours)
+
+
+def _bench_dask(args: argparse.Namespace, setup: Any, local_rows: list[dict], t_local: float) -> int:
+    from hgdctl.campaigns.runner import SCHEDULER_TIMEOUT, connect_scheduler, open_folder, read_runs, run_dask
+
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        print("Dask not installed: python -m pip install 'hgdctl[cluster]'")
+        return 0
+    cluster = None
+    if args.scheduler:
+        client = connect_scheduler(args.scheduler, SCHEDULER_TIMEOUT)
+    else:
+        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0")
+        client = Client(cluster, set_as_default=False)
+    try:
+        nworkers = len(client.scheduler_info()["workers"])
+        client.run(_warm, setup)  # every worker builds / loads the compiled loop first
+        t = time.perf_counter()
+        client.gather(client.submit(_noop, -1, pure=False))
+        t = time.perf_counter()
+        noop = client.gather([client.submit(_noop, i, pure=False) for i in range(200)])
+        per_task = (time.perf_counter() - t) / len(noop)
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "dask"
+            identity = {"digest": setup.digest, "seed": "0", "n": str(args.n), "design": setup.name}
+            db = open_folder(out, identity, resume=False)
+            t = time.perf_counter()
+            run_dask(client, setup, 0, list(range(args.n)), None, db, None)
+            t_dask = time.perf_counter() - t
+            db.close()
+            same = read_runs(out) == local_rows
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    size = max(1, min(64, args.n // (4 * nworkers)))
+    print(
+        f"Dask ({nworkers} workers, {size} runs per task): {args.n / t_dask:7.2f} simulations/s, "
+        f"{t_dask / args.n * 1e3:.1f} ms per run vs {t_local / args.n * 1e3:.1f} ms local; "
+        f"results identical to local: {same}"
+    )
+    print(
+        f"Dask scheduling overhead : {per_task * 1e3:.2f} ms per task round trip (200 no-op tasks), "
+        f"{per_task / size * 1e3:.2f} ms per run at {size} runs per task"
+    )
+    return 0
+
+
+def _noop(i: int) -> int:
+    return i
+
+
+def _warm(setup: Any) -> None:
+    from hgdctl.campaigns.runner import _loop
+
+    _loop(setup)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``bench`` with its ``sim`` subcommand and those other stages contribute."""
+    """Add ``bench`` with its ``sim``, ``export`` and ``montecarlo`` subcommands."""
+    from hgdctl.app.options import add_design_arguments
+
     p = sub.add_parser(
         "bench",
         help="speed benchmarks, printed as ratios against same-run baselines",
@@ -204,7 +345,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     bsub = p.add_subparsers(dest="bench", metavar="BENCH")
     bsub.required = True
     b = bsub.add_parser(
-        "sim", help="compiled closed loop vs input_output_response and hand-written C", description=bench_sim.__doc__
+        "sim",
+        help="compiled closed loop vs input_output_response and hand-written C",
+        description=(
+            "Time the paper's QISMC closed loop: hgdctl's compiled run, control.input_output_response (RK45) on "
+            "the same right-hand side, and a hand-written C RK4 loop of the same model; print the ratios."
+        ),
     )
     b.add_argument("--horizon", type=float, default=0.2, help="simulated time (s), default %(default)s")
     b.add_argument("--dt", type=float, default=1e-6, help="RK4 step (s), default %(default)s")
@@ -212,12 +358,32 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--repeat", type=int, default=5, help="timing repeats (best is kept)")
     b.add_argument("--skip-baseline", action="store_true", help="skip the slow input_output_response run")
     b.set_defaults(handler=bench_sim)
-    for name in ("hgdctl.codegen.export", "hgdctl.campaigns.runner"):
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
-        if hasattr(module, "register_bench"):
-            module.register_bench(bsub)
+
+    b = bsub.add_parser(
+        "export",
+        help="ns per exported step call: C loop, hand-written C, Python",
+        description=(
+            "Time <name>_step in a tight C loop against a hand-written C QISMC law compiled in the same run, and "
+            "the same step called from Python (CasADi Function, compiled C through ctypes)."
+        ),
+    )
+    add_design_arguments(b)
+    b.add_argument("--ts", type=float, default=None, metavar="SECONDS", help="sampling period (default 1e-5 if unset)")
+    b.add_argument("--calls", type=int, default=1_000_000, help="calls per C timing (default: %(default)s)")
+    b.set_defaults(handler=bench_export)
+
+    b = bsub.add_parser(
+        "montecarlo",
+        help="Monte Carlo throughput: local pool vs hand-written C on the same cores, and through Dask",
+        description=(
+            "Simulations per second of the paper's QISMC campaign on W cores, against a hand-written C RK4 loop "
+            "of the same model on the same cores, and the per-run cost through Dask."
+        ),
+    )
+    b.add_argument("--n", type=int, default=32, help="runs per measurement (default %(default)s)")
+    b.add_argument("--workers", type=int, default=2, help="processes / threads on each side (default %(default)s)")
+    b.add_argument("--horizon", type=float, default=0.2, help="simulated time (s), default %(default)s")
+    b.add_argument("--dt", type=float, default=1e-6, help="RK4 step (s), default %(default)s")
+    b.add_argument("--scheduler", default=None, help="Dask scheduler (default: a LocalCluster of --workers processes)")
+    b.add_argument("--no-dask", action="store_true", help="skip the Dask measurement")
+    b.set_defaults(handler=bench_montecarlo)

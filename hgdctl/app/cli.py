@@ -1,7 +1,8 @@
 """The ``hgdctl`` command: thin subcommands over the library.
 
-Each subcommand lives with the stage it drives and registers itself through a
-``register(subparsers)`` function; bad input ends with one line on stderr and exit 2.
+Each subcommand is one module of this package (``cmd_<name>.py``, and ``bench.py``) with a
+``register(subparsers)`` function; command modules import the library only when they run,
+so ``--help`` stays fast. Bad input ends with one line on stderr and exit 2.
 """
 
 from __future__ import annotations
@@ -15,12 +16,14 @@ from hgdctl.core.errors import HgdctlError
 
 #: Modules that contribute subcommands, in the order of the pipeline.
 COMMAND_MODULES = (
-    "hgdctl.app.commands",  # simulate, reproduce
-    "hgdctl.analysis.verify",  # verify
-    "hgdctl.codegen.export",  # export
-    "hgdctl.app.explore",  # compare, report
-    "hgdctl.campaigns.runner",  # montecarlo
-    "hgdctl.app.bench",  # bench sim | export | montecarlo
+    "hgdctl.app.cmd_simulate",
+    "hgdctl.app.cmd_reproduce",
+    "hgdctl.app.cmd_verify",
+    "hgdctl.app.cmd_export",
+    "hgdctl.app.cmd_compare",
+    "hgdctl.app.cmd_report",
+    "hgdctl.app.cmd_montecarlo",
+    "hgdctl.app.bench",
 )
 
 
@@ -51,19 +54,6 @@ def parser() -> argparse.ArgumentParser:
             raise
         module.register(sub)
     return top
-
-
-def add_design_arguments(p: argparse.ArgumentParser, many: bool = False) -> None:
-    """Add DESIGN (one or many) and the repeatable --set option."""
-    p.add_argument("design", nargs="+" if many else None, metavar="DESIGN", help="design file (TOML), see designs/")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override a design key, VALUE a TOML literal (repeatable), e.g. --set controller.epsilon=0.5",
-    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,9 +19,7 @@ On top of it:
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import math
 import os
 import time
 from collections.abc import Iterable, Mapping
@@ -32,33 +30,16 @@ from typing import Any
 import numpy as np
 
 from hgdctl.app import plotting
+from hgdctl.config.build import closed_loop, make_law
 from hgdctl.config.design import Design, load_design
-from hgdctl.control.nominal import NominalDesign, design_nominal, mu_gain
-from hgdctl.core.errors import HgdctlError
+from hgdctl.control.nominal import NominalDesign, design_nominal
 from hgdctl.core.output import atomic_write, json_text
-from hgdctl.sim.closedloop import ClosedLoop, SimResult, closed_loop
+from hgdctl.sim.closedloop import ClosedLoop
 from hgdctl.sim.metrics import KEYS, UNITS, Metrics, conventions, format_table, metrics
+from hgdctl.sim.result import SimResult
 
-#: Controller keys compiled into the loop's structure (a change builds another loop, once).
-STRUCTURAL = ("kind", "switching", "integration")
-#: Controller keys that are runtime parameters of the compiled loop (same names in the ParamSet).
-RUNTIME_GAINS = (
-    "sigma",
-    "zeta0",
-    "zeta1",
-    "lambda0",
-    "lambda1",
-    "eta0",
-    "eta1",
-    "epsilon",
-    "smc_k",
-    "smc_eta",
-    "ismc_rho",
-)
 #: Environment variable read by the notebooks: simulated horizon (s), to run them quickly in tests.
 HORIZON_ENV = "HGDCTL_NOTEBOOK_HORIZON"
-#: Controller period used by the report's export section when the design is continuous-time (s).
-DEFAULT_EXPORT_TS = 1e-5
 
 
 # -- variants of u0 ---------------------------------------------------------------------
@@ -90,13 +71,6 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.floating):
         return float(value)
     return value
-
-
-def linear_gain(design: Design, nominal: NominalDesign, A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Return the gain of the law's linear part: K of u0, or (CB)^-1 (CA + k C) for SMC."""
-    if design.controller.kind == "smc":
-        return mu_gain(A, B, np.array(design.nominal.C), design.controller.smc_k, design.source)
-    return nominal.K
 
 
 def _sorted(p: np.ndarray) -> np.ndarray:
@@ -153,7 +127,7 @@ class Explorer:
     design : Design
         The base design: plant, simulation scenario and the loop's structure.
     warn : bool
-        Let `hgdctl.simulate.CoarseStepWarning` through when a variant's fast poles make the
+        Let `hgdctl.sim.closedloop.CoarseStepWarning` through when a variant's fast poles make the
         RK4 step too coarse.
     dt : float, optional
         RK4 step of every variant (s). Default: the base design's ``simulation.dt`` or, when
@@ -162,9 +136,10 @@ class Explorer:
 
     Notes
     -----
-    The nominal variant and the keys in `RUNTIME_GAINS` only change the parameter vector of
-    the compiled loop. A change of `STRUCTURAL` keys (kind, switching, integration) uses the
-    closed loop of that structure, built and compiled once, then cached.
+    The nominal variant and the law's runtime gains (`Law.gains`) only change the parameter
+    vector of the compiled loop. A change of the law's class or of its structural fields
+    (`Law.structural`: switching, integration) uses the closed loop of that structure, built
+    and compiled once, then cached.
     """
 
     def __init__(self, design: Design, warn: bool = True, dt: float | None = None) -> None:
@@ -189,9 +164,13 @@ class Explorer:
         return self.base.replace(over) if over else self.base
 
     def _loop_for(self, design: Design) -> ClosedLoop:
-        structure = {f"controller.{k}": getattr(design.controller, k) for k in STRUCTURAL}
-        if all(getattr(self.base.controller, k) == getattr(design.controller, k) for k in STRUCTURAL):
+        """The compiled loop of the variant's structure: the law's class and its structural fields."""
+        law = make_law(design)
+        base = self.loop.controller.law
+        if type(law) is type(base) and all(getattr(law, k) == getattr(base, k) for k in law.structural):
             return self.loop
+        structure = {"controller.kind": design.controller.kind}
+        structure.update({f"controller.{k}": getattr(design.controller, k) for k in law.structural})
         return closed_loop(self.base.replace(structure))
 
     def evaluate(
@@ -208,7 +187,7 @@ class Explorer:
             `NominalSpec` overrides, e.g. ``place_variant([...])``, ``lqr_variant(Q, R)``,
             ``mu_variant(k)`` or ``{"k": 8.0}``.
         controller : mapping, optional
-            `ControllerSpec` overrides: the gains in `RUNTIME_GAINS` and the keys in `STRUCTURAL`.
+            `ControllerSpec` overrides: runtime gains and structural keys of the law.
         label : str, optional
             Row name (default: a short description of the variant).
         """
@@ -216,15 +195,25 @@ class Explorer:
         design = self.variant(nominal, controller)
         loop = self._loop_for(design)
         nom = design_nominal(design.nominal, loop.plant.nominal_ss(), design.source)
-        gains = {k: getattr(design.controller, k) for k in RUNTIME_GAINS}
-        p = loop.parameters_with(controller={"K": nom.K.ravel(), "C": np.array(design.nominal.C), **gains})
+        # The variant's runtime values: K of u0 and the law's own gains (the names its parameter set declares).
+        gains = {k: np.asarray(v, dtype=float) for k, v in make_law(design).gains().items()}
+        p = loop.parameters_with(controller={"K": nom.K.ravel(), **gains})
         result = loop.run(p=p, dt=self.dt, warn=self.warn)
-        return _exploration(design, loop, nom, result, label or describe(design), t0)
+        return _exploration(design, loop, nom, result, label or describe(design), t0, p)
 
 
-def _exploration(design: Design, loop: ClosedLoop, nom: NominalDesign, result: SimResult, label: str, t0: float):
+def _exploration(
+    design: Design,
+    loop: ClosedLoop,
+    nom: NominalDesign,
+    result: SimResult,
+    label: str,
+    t0: float,
+    p: np.ndarray | None = None,
+) -> Exploration:
     A, B = loop.plant.A, loop.plant.B
-    eig = _sorted(np.linalg.eigvals(A - B @ linear_gain(design, nom, A, B)))
+    k_lin = loop.controller.linear_gain(None if p is None else p[loop.n_plant :])
+    eig = _sorted(np.linalg.eigvals(A - B @ k_lin))
     result = dataclasses.replace(result, name=label)
     return Exploration(label, design, nom, eig, result, metrics(result), time.perf_counter() - t0)
 
@@ -353,69 +342,3 @@ class Comparison:
 def compare(designs: Iterable[Design]) -> Comparison:
     """Simulate each design as it stands (as `hgdctl simulate` does) and put them side by side."""
     return Comparison(explore(d) for d in designs)
-
-
-# -- command line -----------------------------------------------------------------------
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``compare`` and ``report``."""
-    from hgdctl.app.cli import add_design_arguments
-
-    p = sub.add_parser(
-        "compare",
-        help="compare designs side by side (metrics table, overlaid e, u, s)",
-        description=(
-            "Simulate each DESIGN and write one metrics table (compare.md, compare.json) and overlaid plots "
-            "of e, u and s (e.png, u.png, s.png) with a pole map (poles.png)."
-        ),
-    )
-    add_design_arguments(p, many=True)
-    p.add_argument("--out", default="compare-out", metavar="DIR", help="output folder (default: %(default)s)")
-    p.set_defaults(handler=run_compare)
-
-    p = sub.add_parser(
-        "report",
-        help="write a self-contained HTML design report",
-        description=(
-            "Write one HTML page (figures embedded) with the design, nominal poles, metrics, gain-verification "
-            "verdicts and C export summary, for a design review."
-        ),
-    )
-    add_design_arguments(p)
-    p.add_argument("-o", "--output", required=True, metavar="FILE.html", help="HTML file to write")
-    p.add_argument("--no-verify", action="store_true", help="leave out the gain verification")
-    p.add_argument("--no-export", action="store_true", help="leave out the C export and its closed-loop check")
-    p.add_argument(
-        "--export-ts",
-        type=float,
-        default=DEFAULT_EXPORT_TS,
-        metavar="SECONDS",
-        help="controller period of the export when the design is continuous (default: %(default)g)",
-    )
-    p.set_defaults(handler=run_report)
-
-
-def run_compare(args: argparse.Namespace) -> int:
-    """Handle ``hgdctl compare``."""
-    designs = [load_design(path, args.overrides) for path in args.design]  # validate all before running
-    comp = compare(designs)
-    print(comp.table())
-    for path in comp.write(args.out):
-        print(f"wrote {path}")
-    return 0 if all(v.result.status == "ok" for v in comp.items.values()) else 1
-
-
-def run_report(args: argparse.Namespace) -> int:
-    """Handle ``hgdctl report``."""
-    out = Path(args.output)
-    if out.suffix.lower() not in (".html", ".htm"):
-        raise HgdctlError(f"-o {out}: the report is HTML; name the file FILE.html")
-    if not (args.export_ts > 0 and math.isfinite(args.export_ts)):
-        raise HgdctlError(f"--export-ts {args.export_ts:g}: must be a positive controller period (s), e.g. 1e-5")
-    from hgdctl.app.report import report_html  # the report imports this module
-
-    design = load_design(args.design, args.overrides)
-    atomic_write(
-        out, report_html(design, verify=not args.no_verify, export=not args.no_export, export_ts=args.export_ts)
-    )
-    print(f"wrote {out}")
-    return 0

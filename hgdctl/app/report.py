@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from hgdctl.app import plotting
-from hgdctl.app.explore import DEFAULT_EXPORT_TS, explore
+from hgdctl.app.cmd_report import DEFAULT_EXPORT_TS
+from hgdctl.app.explore import explore
 from hgdctl.config.design import Design, to_toml
 from hgdctl.control.nominal import NominalDesign
 from hgdctl.core.errors import HgdctlError
@@ -114,9 +115,9 @@ def kv_html(items: Mapping[str, Any]) -> str:
 
 def verification_html(design: Design) -> str:
     """Return the gain-condition verdicts of ``hgdctl.analysis.verify`` as HTML, or a note why there are none."""
-    if not available("hgdctl.analysis.verify"):
+    if not available("hgdctl.config.verifying"):
         return '<p class="note">Gain verification (hgdctl.analysis.verify) is not installed in this build.</p>'
-    verify = importlib.import_module("hgdctl.analysis.verify")
+    verify = importlib.import_module("hgdctl.config.verifying")
     try:
         rep = verify.verify(design)
     except HgdctlError as exc:
@@ -141,14 +142,14 @@ def verification_html(design: Design) -> str:
 
 def export_html(design: Design, ts: float = DEFAULT_EXPORT_TS) -> str:
     """Return the C export summary and closed-loop C check of ``hgdctl.codegen.export`` as HTML, or a note."""
-    if not available("hgdctl.codegen.export"):
+    if not available("hgdctl.config.exporting"):
         return '<p class="note">C export (hgdctl.codegen.export) is not installed in this build.</p>'
-    codegen = importlib.import_module("hgdctl.codegen.export")
+    codegen = importlib.import_module("hgdctl.config.exporting")
     sampled = design if design.simulation.ts > 0 else design.replace({"simulation.ts": ts})
     parts = [f"<p>controller period Ts = {sampled.simulation.ts:g} s</p>"]
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            res = codegen.export(sampled, tmp, real="double")
+            res = codegen.export_files(sampled, tmp, real="double")
             # The files live in a temporary folder: show their names, not the vanished paths.
             files = {k: Path(v).name if str(v).startswith(tmp) else v for k, v in summarize(res).items()}
             files.pop("out_dir", None)

@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hgdctl.config.build import simulate
 from hgdctl.config.design import Design, load_design
 from hgdctl.core.output import atomic_write, json_text
-from hgdctl.sim.closedloop import SimResult, simulate
 from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, metrics
+from hgdctl.sim.result import SimResult
 
 KINDS = ("qismc", "ismc", "smc")
 TABLE_KEYS = KEYS[:6]

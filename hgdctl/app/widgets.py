@@ -141,7 +141,7 @@ class LayerPanel:
     def __init__(self, explorer: Explorer, verify: bool = True) -> None:
         w = _widgets()
         self.explorer = explorer
-        self.verify = verify and available("hgdctl.analysis.verify")
+        self.verify = verify and available("hgdctl.config.verifying")
         c = explorer.base.controller
         opts = {"continuous_update": False, "style": {"description_width": "11em"}, "layout": {"width": "32em"}}
         self.sliders = {

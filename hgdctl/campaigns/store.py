@@ -18,9 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from hgdctl.config.design import Design
+from hgdctl.campaigns.setup import Campaign
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.output import atomic_write, json_text
+from hgdctl.model.plant import HarmonicDrive
 from hgdctl.sim.metrics import KEYS, UNITS, conventions
 
 #: Name of the campaign database inside the output folder.
@@ -28,9 +29,9 @@ DATABASE = "campaign.sqlite"
 #: Drawn quantities of a run (besides x0), in storage order.
 DRAWN = ("uncertainty_scale", "uncertainty_b_scale", "friction_scale", "backlash_width", "dphi_amplitude")
 #: Initial-state columns.
-X0_COLUMNS = ("x0_q_m", "x0_dq_m", "x0_q_l", "x0_dq_l")
+X0_COLUMNS = tuple(f"x0_{s}" for s in HarmonicDrive.state_names)
 #: Per-row Delta A multipliers (1 unless ``montecarlo.row_scale`` is given).
-ROW_COLUMNS = ("row_scale_1", "row_scale_2", "row_scale_3", "row_scale_4")
+ROW_COLUMNS = tuple(f"row_scale_{i + 1}" for i in range(len(HarmonicDrive.state_names)))
 #: Every column of a run, in the order of ``runs.csv``.
 COLUMNS = ("index", *DRAWN, *X0_COLUMNS, *ROW_COLUMNS, "status", "rho_h", *KEYS)
 #: Quantiles reported in the summary (percent).
@@ -44,14 +45,14 @@ class CampaignError(HgdctlError):
 
 
 # -- storage ---------------------------------------------------------------------------------------
-def _connect(path: Path) -> sqlite3.Connection:
+def connect(path: Path) -> sqlite3.Connection:
     db = sqlite3.connect(path, timeout=30.0, isolation_level=None)
     db.execute("PRAGMA journal_mode=WAL")
     db.execute("PRAGMA synchronous=NORMAL")
     return db
 
 
-def _create(db: sqlite3.Connection, identity: dict[str, str]) -> None:
+def create(db: sqlite3.Connection, identity: dict[str, str]) -> None:
     cols = ", ".join(
         f'"{c}" ' + ("INTEGER PRIMARY KEY" if c == "index" else "TEXT" if c == "status" else "REAL") for c in COLUMNS
     )
@@ -62,7 +63,7 @@ def _create(db: sqlite3.Connection, identity: dict[str, str]) -> None:
     db.execute("COMMIT")
 
 
-def _identity(db: sqlite3.Connection) -> dict[str, str]:
+def identity_of(db: sqlite3.Connection) -> dict[str, str]:
     return dict(db.execute("SELECT key, value FROM campaign").fetchall())
 
 
@@ -91,7 +92,7 @@ def read_runs(out: str | Path) -> list[dict[str, Any]]:
     path = Path(out) / DATABASE
     if not path.exists():
         raise CampaignError(f"{out}: holds no campaign ({DATABASE} missing)")
-    db = _connect(path)
+    db = connect(path)
     try:
         names = ", ".join(f'"{c}"' for c in COLUMNS)
         rows = db.execute(f'SELECT {names} FROM runs ORDER BY "index"').fetchall()
@@ -105,9 +106,9 @@ def _quantile(values: np.ndarray, q: float) -> float:
     return float(np.percentile(values, q, method="inverted_cdf")) if values.size else math.nan
 
 
-def summarize(rows: list[dict[str, Any]], design: Design) -> dict[str, Any]:
+def summarize(rows: list[dict[str, Any]], setup: Campaign) -> dict[str, Any]:
     """Return the campaign summary: quantiles, limit violations and worst runs."""
-    mc = design.montecarlo
+    mc = setup.montecarlo
     ok = [r for r in rows if r["status"] == "ok"]
     stats = {}
     for key in KEYS:
@@ -145,9 +146,9 @@ def summarize(rows: list[dict[str, Any]], design: Design) -> dict[str, Any]:
     )
     worst = [dict(r, violations=violations(r)) for r in ranked[:WORST]]
     return {
-        "design": design.name,
-        "source": design.source,
-        "digest": design.digest(),
+        "design": setup.name,
+        "source": setup.source,
+        "digest": setup.digest,
         "runs": n,
         "limits": {"max_abs_u": mc.max_abs_u, "max_settling_time": mc.max_settling_time},
         "counts": counts,
@@ -156,7 +157,7 @@ def summarize(rows: list[dict[str, Any]], design: Design) -> dict[str, Any]:
         "worst": worst,
         "max_rho_h": max((r["rho_h"] for r in rows), default=math.nan),
         "quantiles": "empirical, inverted CDF (an actual run's value), over the runs that did not diverge",
-        "conventions": conventions(design.simulation.log_period),
+        "conventions": conventions(setup.log_period),
     }
 
 
@@ -207,7 +208,7 @@ def summary_markdown(summary: dict[str, Any], seed: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _histograms(rows: list[dict[str, Any]], design: Design) -> bytes:
+def _histograms(rows: list[dict[str, Any]], setup: Campaign) -> bytes:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -224,13 +225,13 @@ def _histograms(rows: list[dict[str, Any]], design: Design) -> bytes:
         extra = f", {v.size - finite.size} inf" if v.size > finite.size else ""
         ax.set_title(f"{key} ({UNITS[key]}){extra}", fontsize=9)
         ax.set_ylabel("runs")
-    fig.suptitle(f"{design.name}: {len(rows)} runs, {len(rows) - len(ok)} diverged")
+    fig.suptitle(f"{setup.name}: {len(rows)} runs, {len(rows) - len(ok)} diverged")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     return buf.getvalue()
 
 
-def export(out: Path, design: Design, seed: int) -> dict[str, Any]:
+def export(out: Path, setup: Campaign, seed: int) -> dict[str, Any]:
     """Write runs.csv, summary.json, summary.md and histograms.png from the database."""
     rows = read_runs(out)
     text = io.StringIO()
@@ -239,9 +240,9 @@ def export(out: Path, design: Design, seed: int) -> dict[str, Any]:
     for r in rows:
         writer.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in COLUMNS])
     atomic_write(out / "runs.csv", text.getvalue())
-    summary = summarize(rows, design)
+    summary = summarize(rows, setup)
     summary["seed"] = seed
     atomic_write(out / "summary.json", json_text(summary))
     atomic_write(out / "summary.md", summary_markdown(summary, seed))
-    atomic_write(out / "histograms.png", _histograms(rows, design))
+    atomic_write(out / "histograms.png", _histograms(rows, setup))
     return summary

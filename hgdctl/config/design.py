@@ -21,174 +21,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hgdctl.core.errors import HgdctlError
-from hgdctl.model.params import LOAD_FRICTION, STATIC_RATIO
+from hgdctl.analysis.spec import VerifySpec
+from hgdctl.campaigns.spec import MonteCarloSpec
+from hgdctl.config.choices import CHOICES
+from hgdctl.control.spec import ControllerSpec, NominalSpec
+from hgdctl.core.errors import DesignError
+from hgdctl.model.plant import HarmonicDrive
+from hgdctl.model.spec import PlantSpec
+from hgdctl.sim.spec import SimulationSpec
 
-
-class DesignError(HgdctlError, ValueError):
-    """A design file or override is malformed or inconsistent.
-
-    The message names the file, the key and the fix, on one line.
-    """
-
-    def __init__(self, source: str, key: str, message: str) -> None:
-        self.source = source
-        self.key = key
-        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
-
-
-@dataclass(frozen=True)
-class PlantSpec:
-    """The nonlinear harmonic gear drive plant."""
-
-    coefficients: str = "paper"
-    """Coefficient set of (13): ``paper`` (printed in (51)), ``physical`` (Table 1) or
-    ``consistent`` (energy-consistent two-mass variant)."""
-    stiffness: str = "linear"
-    """``linear`` (T_s = K_s theta, K_s = 5.4e5 N*m/rad) or ``piecewise`` (catalog curve)."""
-    backlash: str = "deadzone"
-    """``deadzone`` (zero torque inside the gap), ``paper`` (literal (12)) or ``none``."""
-    backlash_width: float = 5e-4
-    """Half-width j of the dead zone (rad, an angle: the paper's "0.5 mm" has no radius)."""
-    dphi_amplitude: float = 0.0
-    """Amplitude of the random transmission-error angle Delta phi (rad)."""
-    dphi_hold: float = 1e-3
-    """Hold time of each random Delta phi value (s)."""
-    dphi_seed: int = 0
-    """Seed of the Delta phi sequence."""
-    friction: bool = True
-    """Karnopp friction (8)-(11) on both inertias."""
-    motor_friction: tuple[float, ...] = LOAD_FRICTION
-    """s1, s2, s3 of the motor-side Coulomb level (N*m); lost in the paper's text, the
-    load-side polynomial (52) is the assumed default."""
-    load_friction: tuple[float, ...] = LOAD_FRICTION
-    """s1, s2, s3 of the load-side Coulomb level f_c(q) = s1 q^2 + s2 q + s3 (N*m), (52)."""
-    static_ratio: float = STATIC_RATIO
-    """f_s / f_c, (9)."""
-    v_stick: float = 1e-6
-    """Karnopp zero-velocity band (rad/s)."""
-    uncertainty: bool = False
-    """Mismatched uncertainty Delta A x + Delta B u in every row (Table 3 case)."""
-    uncertainty_scale: float = 0.1
-    """Delta A = uncertainty_scale * A."""
-    uncertainty_b_scale: float = 0.05
-    """Delta B = uncertainty_b_scale * B (0.05 * 148.188 = 7.4094, as printed in (51))."""
-    uncertainty_rows: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
-    """Per-row multipliers r_i of Delta A: row i of Delta A is uncertainty_scale * r_i * A_i."""
-    u_max: float = 0.0
-    """Voltage limit |u| <= u_max (V); 0 means no limit (the paper)."""
-
-
-@dataclass(frozen=True)
-class NominalSpec:
-    """The nominal law u0 = -K x on the linear nominal (A, B)."""
-
-    method: str = "mu"
-    """``mu`` (the paper's mu = C x law), ``place`` or ``lqr``."""
-    C: tuple[float, ...] = (221.07, 0.0833, -1.515, 1.0)
-    """Row C of mu = C x (also the SMC surface)."""
-    k: float = 5.0
-    """Rate of mu_dot = -k mu (1/s)."""
-    poles: tuple[float, ...] = ()
-    """Closed-loop poles for ``place``, as [re, im] pairs flattened or real values; see
-    ``poles_im``."""
-    poles_im: tuple[float, ...] = ()
-    """Imaginary parts matching ``poles`` (empty means all real)."""
-    Q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
-    """Diagonal of the LQR state weight."""
-    R: float = 1.0
-    """LQR input weight (1/V^2)."""
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """The sliding-mode layer."""
-
-    kind: str = "qismc"
-    """``none`` (u = u0), ``smc``, ``ismc`` or ``qismc``."""
-    sigma: float = 1.0
-    """sigma > 0 of b(x), (19)."""
-    zeta0: float = 0.0
-    """zeta0 of b(x), (19)."""
-    zeta1: float = 0.0
-    """zeta1 of b(x), (19)."""
-    lambda0: float = 60.0
-    """lambda0 of u1, (32)."""
-    lambda1: float = 0.0
-    """lambda1 of u1, (32)."""
-    eta0: float = 4.0
-    """eta0 of u1, (32)."""
-    eta1: float = 1.0
-    """eta1 of u1, (32)."""
-    switching: str = "tanh"
-    """phi(s): ``sign``, ``sat`` (sat(s/epsilon)) or ``tanh`` (tanh(s/epsilon), (37))."""
-    epsilon: float = 1.0
-    """Boundary-layer width of ``sat``/``tanh`` (units of s)."""
-    integration: str = "exact"
-    """Sampled-data surface integral: ``exact`` nominal prediction or ``euler`` (README, Simulation)."""
-    smc_k: float = 5.0
-    """SMC reaching rate k in u = (CB)^-1 (-CAx - k s - eta phi(s)) (1/s)."""
-    smc_eta: float = 4.0
-    """SMC switching gain eta (units of s per second)."""
-    ismc_rho: float = 4.0
-    """ISMC switching gain rho in u1 = -(GB)^-1 rho phi(s) (V)."""
-
-
-@dataclass(frozen=True)
-class SimulationSpec:
-    """The closed-loop run."""
-
-    x0: tuple[float, ...] = (0.0, 0.0, 0.05, 0.0)
-    """Initial state [q_m, dq_m, q_l, dq_l] (rad, rad/s)."""
-    horizon: float = 0.2
-    """Simulated time (s)."""
-    dt: float = 0.0
-    """RK4 step (s); 0 chooses it from the closed loop's largest Jacobian eigenvalue."""
-    log_period: float = 1e-4
-    """Logging period of the samples behind the sums in the metrics (s)."""
-    ts: float = 0.0
-    """Controller sampling period (s); 0 is the continuous-time controller."""
-
-
-@dataclass(frozen=True)
-class VerifySpec:
-    """The region and the approach rates of the gain verification."""
-
-    radius: float = 0.0
-    """Region ||x|| <= radius; 0 takes the largest ||x|| of the simulated run."""
-    box: tuple[float, ...] = ()
-    """Optional box half-widths per state (rad, rad/s), instead of ``radius``."""
-    epsilon1: float = 1.0
-    """epsilon1 > 0 of (33)."""
-    epsilon2: float = 1.0
-    """epsilon2 > 0 of (35)."""
-    samples: int = 2000
-    """Sample points used to locate worst cases before the certified bound."""
-
-
-@dataclass(frozen=True)
-class MonteCarloSpec:
-    """The uncertainty set of a Monte Carlo campaign."""
-
-    uncertainty_scale: tuple[float, ...] = (0.0, 0.1)
-    """Range [min, max] of the Delta A scale."""
-    uncertainty_b_scale: tuple[float, ...] = (0.0, 0.05)
-    """Range [min, max] of the Delta B scale."""
-    friction_scale: tuple[float, ...] = (0.8, 1.2)
-    """Range [min, max] of the friction level multiplier."""
-    backlash_width: tuple[float, ...] = (0.0, 1e-3)
-    """Range [min, max] of j (rad)."""
-    dphi_amplitude: tuple[float, ...] = (0.0, 0.0)
-    """Range [min, max] of the Delta phi amplitude (rad)."""
-    row_scale: tuple[float, ...] = ()
-    """Per-row ranges of the Delta A multipliers r_i, [min1, max1, ..., min4, max4]; empty:
-    every row takes the same drawn ``uncertainty_scale`` (r_i = 1)."""
-    x0_spread: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
-    """Half-width of a uniform spread around x0, per state."""
-    max_abs_u: float = 1e6
-    """Limit on max|u| (V) counted in the summary."""
-    max_settling_time: float = 0.2
-    """Limit on the settling time (s) counted in the summary."""
+__all__ = [
+    "ControllerSpec",
+    "Design",
+    "DesignError",
+    "MonteCarloSpec",
+    "NominalSpec",
+    "PlantSpec",
+    "SimulationSpec",
+    "VerifySpec",
+    "from_dict",
+    "load_design",
+    "to_toml",
+]
 
 
 @dataclass(frozen=True)
@@ -234,15 +88,6 @@ _SECTIONS = {
     "simulation": SimulationSpec,
     "verify": VerifySpec,
     "montecarlo": MonteCarloSpec,
-}
-_CHOICES = {
-    ("plant", "coefficients"): ("paper", "physical", "consistent"),
-    ("plant", "stiffness"): ("linear", "piecewise"),
-    ("plant", "backlash"): ("deadzone", "paper", "none"),
-    ("nominal", "method"): ("mu", "place", "lqr"),
-    ("controller", "kind"): ("none", "smc", "ismc", "qismc"),
-    ("controller", "switching"): ("sign", "sat", "tanh"),
-    ("controller", "integration"): ("exact", "euler"),
 }
 
 
@@ -324,7 +169,7 @@ def _build(cls: type, raw: Any, section: str, source: str) -> Any:
     for key, value in raw.items():
         where = f"{section}.{key}"
         kwargs[key] = _coerce(value, hints[key], where, source)
-        choices = _CHOICES.get((section, key))
+        choices = CHOICES.get((section, key))
         if choices and kwargs[key] not in choices:
             raise DesignError(
                 source, where, f"{value!r} is not one of {', '.join(choices)}" + _suggest(str(value), choices)
@@ -365,27 +210,29 @@ def validate(d: Design) -> None:
         f"{d.name!r} is not a C identifier; use letters, digits and _ (e.g. 'paper_qismc')",
     )
     p, n, c, s = d.plant, d.nominal, d.controller, d.simulation
+    nx = len(HarmonicDrive.state_names)  # the drive's state count, from the model
+    states = ", ".join(HarmonicDrive.state_names)
     _need(p.backlash_width >= 0, src, "plant.backlash_width", "must be >= 0 (rad)")
     _need(p.dphi_amplitude >= 0, src, "plant.dphi_amplitude", "must be >= 0 (rad)")
     _need(p.dphi_hold > 0, src, "plant.dphi_hold", "must be > 0 (s)")
-    _need(len(p.uncertainty_rows) == 4, src, "plant.uncertainty_rows", "expected 4 row multipliers")
+    _need(len(p.uncertainty_rows) == nx, src, "plant.uncertainty_rows", f"expected {nx} row multipliers")
     for key in ("motor_friction", "load_friction"):
         _need(len(getattr(p, key)) == 3, src, f"plant.{key}", "expected [s1, s2, s3]")
     _need(p.static_ratio >= 1, src, "plant.static_ratio", "must be >= 1 (f_s >= f_c)")
     _need(p.v_stick > 0, src, "plant.v_stick", "must be > 0 (rad/s)")
     _need(p.u_max >= 0, src, "plant.u_max", "must be >= 0 (V); 0 means no limit")
-    _need(len(n.C) == 4, src, "nominal.C", "expected 4 entries")
+    _need(len(n.C) == nx, src, "nominal.C", f"expected {nx} entries")
     _need(n.k > 0, src, "nominal.k", "must be > 0 (1/s) for a stable mu = C x")
     if n.method == "place":
-        _need(len(n.poles) == 4, src, "nominal.poles", "place needs 4 poles (real parts)")
-        _need(len(n.poles_im) in (0, 4), src, "nominal.poles_im", "expected 4 imaginary parts or none")
+        _need(len(n.poles) == nx, src, "nominal.poles", f"place needs {nx} poles (real parts)")
+        _need(len(n.poles_im) in (0, nx), src, "nominal.poles_im", f"expected {nx} imaginary parts or none")
     if n.method == "lqr":
-        _need(len(n.Q) == 4 and min(n.Q) >= 0, src, "nominal.Q", "expected 4 non-negative diagonal weights")
+        _need(len(n.Q) == nx and min(n.Q) >= 0, src, "nominal.Q", f"expected {nx} non-negative diagonal weights")
         _need(n.R > 0, src, "nominal.R", "must be > 0")
     _need(c.sigma > 0, src, "controller.sigma", "must be > 0, (19) needs b(x) >= sigma > 0")
     if c.switching in ("sat", "tanh"):
         _need(c.epsilon > 0, src, "controller.epsilon", f"must be > 0 with switching {c.switching!r}")
-    _need(len(s.x0) == 4, src, "simulation.x0", "expected 4 entries [q_m, dq_m, q_l, dq_l]")
+    _need(len(s.x0) == nx, src, "simulation.x0", f"expected {nx} entries [{states}]")
     _need(s.horizon > 0, src, "simulation.horizon", "must be > 0 (s)")
     _need(s.dt >= 0, src, "simulation.dt", "must be >= 0 (s); 0 chooses it")
     _need(s.log_period > 0, src, "simulation.log_period", "must be > 0 (s)")
@@ -402,14 +249,19 @@ def validate(d: Design) -> None:
     _need(v.radius >= 0, src, "verify.radius", "must be > 0 (or 0 for the run's largest ||x||)")
     _need(v.epsilon1 > 0, src, "verify.epsilon1", "must be > 0, (33)")
     _need(v.epsilon2 > 0, src, "verify.epsilon2", "must be > 0, (35)")
-    _need(len(v.box) in (0, 4), src, "verify.box", "expected 4 half-widths or none")
+    _need(len(v.box) in (0, nx), src, "verify.box", f"expected {nx} half-widths or none")
     m = d.montecarlo
     for key in ("uncertainty_scale", "uncertainty_b_scale", "friction_scale", "backlash_width", "dphi_amplitude"):
         rng = getattr(m, key)
         _need(len(rng) == 2, src, f"montecarlo.{key}", "expected [min, max]")
         _need(rng[0] <= rng[1], src, f"montecarlo.{key}", f"min {rng[0]:g} > max {rng[1]:g}; swap them")
-    _need(len(m.x0_spread) == 4, src, "montecarlo.x0_spread", "expected 4 half-widths")
-    _need(len(m.row_scale) in (0, 8), src, "montecarlo.row_scale", "expected [min1, max1, ..., min4, max4] or []")
+    _need(len(m.x0_spread) == nx, src, "montecarlo.x0_spread", f"expected {nx} half-widths")
+    _need(
+        len(m.row_scale) in (0, 2 * nx),
+        src,
+        "montecarlo.row_scale",
+        f"expected [min1, max1, ..., min{nx}, max{nx}] or []",
+    )
     for i in range(0, len(m.row_scale), 2):
         lo, hi = m.row_scale[i], m.row_scale[i + 1]
         _need(lo <= hi, src, "montecarlo.row_scale", f"row {i // 2 + 1}: min {lo:g} > max {hi:g}; swap them")

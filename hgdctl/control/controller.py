@@ -1,47 +1,37 @@
-"""[4] The control law u = u0 + u1 as one CasADi SX expression, continuous or sampled.
+"""The control law u = u0 + u1 as one CasADi SX expression, continuous or sampled.
 
-A `Controller` exposes the firmware shape ``init(x0) -> z0`` and
-``step(t, x, z) -> (u, z_next)`` (one sample at period Ts), and the continuous-time
-law ``law(x, z) -> (u, u0, u1, s)`` with ``derivative(x, z) -> dz/dt``. The same
-symbolic expressions drive the simulator, the gain verifier and the C exporter.
-
-Laws, with phi the switching function:
-
-- ``none``:  u = u0 = -K x;
-- ``smc``:   u = (CB)^-1 (-CAx - k s - eta phi(s)), s = C x;
-- ``ismc``:  u = u0 - (GB)^-1 rho phi(s), G = (B'B)^-1 B';
-- ``qismc``: u = u0 - b(x)^-1 [(lambda0 + lambda1 ||x||) s + (eta0 + eta1 ||x||) phi(s)].
+A `Controller` is a nominal gain K (u0 = -K x) plus a sliding-mode `Law`
+(`hgdctl.control.laws`) on the nominal model (A, B). It exposes the firmware shape
+``init(x0) -> z0`` and ``step(t, x, z) -> (u, z_next)`` (one sample at period Ts), and
+CasADi Functions of the continuous-time law and of the sampled-data step with the
+parameters as the last input. The same symbolic expressions drive the simulator, the
+gain verifier and the C exporter. Its dimensions are those of (A, B).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
-import control
 import numpy as np
+import scipy.linalg
 
-from hgdctl.config.design import ControllerSpec, DesignError
 from hgdctl.control import surfaces as S
-from hgdctl.control.nominal import SINGULAR_CB, NominalDesign
-from hgdctl.core.symbolic import ParamSet, norm, switching
+from hgdctl.control.laws import Law, LawContext, LawTerms
+from hgdctl.control.nominal import NominalDesign
+from hgdctl.core.errors import DesignError
+from hgdctl.core.symbolic import ParamSet
 
-NX = 4
+__all__ = ["Controller", "LawTerms", "zoh"]
 
 
-@dataclass(frozen=True)
-class LawTerms:
-    """The controller's expressions in the symbols x, z (and the parameters)."""
-
-    u: ca.SX
-    u0: ca.SX
-    u1: ca.SX
-    s: ca.SX
-    zdot: ca.SX
-    z_next: ca.SX
-    z0: ca.SX
-    b: ca.SX
-    """b(x) of (19) for QISMC; 1 otherwise."""
+def zoh(A: np.ndarray, B: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation (Ad, Bd) of (A, B) at period ts, from one matrix exponential."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A * ts, B * ts
+    E = scipy.linalg.expm(M)
+    return E[:n, :n], E[:n, n:]
 
 
 class Controller:
@@ -49,162 +39,99 @@ class Controller:
 
     Parameters
     ----------
-    spec : ControllerSpec
-        Kind, gains, switching function, sampled-data integration.
+    law : Law
+        The sliding-mode layer (`NoLaw`, `Smc`, `Ismc`, `Qismc`, ...).
     nominal : NominalDesign
         The nominal gain K (u0 = -K x).
     A, B : ndarray
-        The controller's nominal model.
-    C : array_like
-        SMC surface row (the paper's C).
+        The controller's nominal model (n x n, n x m).
     ts : float
         Sampling period (s) of `step`; 0 disables the sampled-data law.
     source : str
-        Design file name for error messages.
+        Where the settings came from, for error messages.
     """
 
     def __init__(
-        self,
-        spec: ControllerSpec,
-        nominal: NominalDesign,
-        A: np.ndarray,
-        B: np.ndarray,
-        C: np.ndarray,
-        ts: float = 0.0,
-        source: str = "<design>",
+        self, law: Law, nominal: NominalDesign, A: np.ndarray, B: np.ndarray, ts: float = 0.0, source: str = "<design>"
     ) -> None:
-        self.spec = spec
+        A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+        B = B.reshape(A.shape[0], -1)
+        if B.shape[1] != 1:
+            raise DesignError(
+                source, "controller.kind", f"the sliding-mode laws are single-input; the model has {B.shape[1]} inputs"
+            )
+        self.law = law
+        self.kind = law.kind
         self.nominal = nominal
-        self.kind = spec.kind
         self.ts = ts
-        C = np.asarray(C, dtype=float).reshape(1, -1)
-        cb = (C @ B).item()
-        if spec.kind == "smc" and abs(cb) < SINGULAR_CB:
-            raise DesignError(source, "nominal.C", f"C B = {cb:.3g} is singular; the SMC law divides by it")
-        G = np.linalg.solve(B.T @ B, B.T)
-        if ts > 0:
-            d = control.c2d(control.ss(A, B, np.eye(NX), 0), ts, "zoh")
-            Ad, Bd = np.asarray(d.A), np.asarray(d.B)
-        else:
-            Ad, Bd = np.eye(NX), np.zeros((NX, 1))
+        self.n = A.shape[0]
+        self.m = B.shape[1]
+        Ad, Bd = zoh(A, B, ts) if ts > 0 else (np.eye(self.n), np.zeros((self.n, self.m)))
         self.params = ps = ParamSet("ctrl")
-        self._K = ps.add("K", nominal.K.reshape(-1))
-        self._C = ps.add("C", C.reshape(-1))
-        self._smc_k = ps.add("smc_k", spec.smc_k)
-        self._smc_eta = ps.add("smc_eta", spec.smc_eta)
-        self._G = ps.add("G", G.reshape(-1))
-        self._rho = ps.add("ismc_rho", spec.ismc_rho)
-        self._sigma = ps.add("sigma", spec.sigma)
-        self._zeta0 = ps.add("zeta0", spec.zeta0)
-        self._zeta1 = ps.add("zeta1", spec.zeta1)
-        self._lambda0 = ps.add("lambda0", spec.lambda0)
-        self._lambda1 = ps.add("lambda1", spec.lambda1)
-        self._eta0 = ps.add("eta0", spec.eta0)
-        self._eta1 = ps.add("eta1", spec.eta1)
-        self._epsilon = ps.add("epsilon", spec.epsilon)
-        self._model = S.SurfaceModel(
+        K = ps.add("K", nominal.K.reshape(-1))
+        model = S.SurfaceModel(
             A=ps.add("A", A, sparse=True),
             B=ps.add("B", B.reshape(-1), sparse=True),
             Ad=ps.add("Ad", Ad),
             Bd=ps.add("Bd", Bd.reshape(-1)),
             ts=ps.add("ts", ts),
         )
-        self.x = ca.SX.sym("x", NX)
+        self.x = ca.SX.sym("x", self.n)
         self.z = ca.SX.sym("z")
-        self.x0 = ca.SX.sym("x0", NX)
-        self.terms = self._build(self.x, self.z, self.x0)
-        self._fn: dict[str, ca.Function] = {}
-
-    def _build(self, x: ca.SX, z: ca.SX, x0: ca.SX) -> LawTerms:
-        sp, m = self.spec, self._model
-        u0 = -ca.dot(self._K, x)
-        one = ca.SX(1)
-        if self.kind == "none":
-            zero = ca.SX(0)
-            return LawTerms(u=u0, u0=u0, u1=zero, s=zero, zdot=zero, z_next=z, z0=zero, b=one)
-        if self.kind == "smc":
-            C = self._C
-            cb = ca.dot(C, m.B)
-            s = S.smc_surface(x, C)
-            u0 = (-ca.dot(C, m.A @ x) - self._smc_k * s) / cb
-            u1 = -self._smc_eta * switching(s, sp.switching, self._epsilon) / cb
-            zero = ca.SX(0)
-            return LawTerms(u=u0 + u1, u0=u0, u1=u1, s=s, zdot=zero, z_next=z, z0=zero, b=one)
-        if self.kind == "ismc":
-            G = self._G
-            s = S.ismc_surface(x, z, G)
-            u1 = -self._rho * switching(s, sp.switching, self._epsilon) / ca.dot(G, m.B)
-            u = u0 + u1
-            return LawTerms(
-                u=u,
-                u0=u0,
-                u1=u1,
-                s=s,
-                zdot=S.ismc_zdot(x, u0, G, m),
-                z_next=S.ismc_znext(x, z, u, u0, u1, G, m, sp.integration),
-                z0=S.ismc_z0(x0, G),
-                b=one,
-            )
-        # QISMC
-        b = S.b_qismc(x, m.B, self._sigma, self._zeta0, self._zeta1)
-        s = S.qismc_surface(x, z)
-        n = norm(x)
-        u1 = (
-            -(
-                (self._lambda0 + self._lambda1 * n) * s
-                + (self._eta0 + self._eta1 * n) * switching(s, sp.switching, self._epsilon)
-            )
-            / b
+        self.x0 = ca.SX.sym("x0", self.n)
+        ctx = LawContext(
+            x=self.x, z=self.z, x0=self.x0, u0=-ca.dot(K, self.x), model=model, A=A, B=B, params=ps, source=source
         )
-        u = u0 + u1
-        return LawTerms(
-            u=u,
-            u0=u0,
-            u1=u1,
-            s=s,
-            zdot=S.qismc_zdot(x, u, b, u1, m),
-            z_next=S.qismc_znext(x, z, u, b, u1, m, sp.integration),
-            z0=S.qismc_z0(x0),
-            b=b,
-        )
+        self.terms: LawTerms = law.build(ctx)
 
     # -- CasADi functions, parameters as the last input -------------------------------
-    def function(self, which: str) -> ca.Function:
-        """Return a CasADi Function of the law with the parameters as last input.
+    @cached_property
+    def law_function(self) -> ca.Function:
+        """``law(x, z, p) -> (u, u0, u1, s)``: the continuous-time law."""
+        t = self.terms
+        return ca.Function(
+            "law", [self.x, self.z, self.params.sym], [t.u, t.u0, t.u1, t.s], ["x", "z", "p"], ["u", "u0", "u1", "s"]
+        )
 
-        ``law``: (x, z, p) -> (u, u0, u1, s); ``derivative``: (x, z, p) -> zdot;
-        ``step``: (x, z, p) -> (u, z_next, s, u0, u1); ``init``: (x0, p) -> z0.
-        """
-        if which not in self._fn:
-            t, p = self.terms, self.params.sym
-            x, z = self.x, self.z
-            if which == "law":
-                f = ca.Function("law", [x, z, p], [t.u, t.u0, t.u1, t.s], ["x", "z", "p"], ["u", "u0", "u1", "s"])
-            elif which == "derivative":
-                f = ca.Function("derivative", [x, z, p], [t.zdot], ["x", "z", "p"], ["zdot"])
-            elif which == "step":
-                f = ca.Function(
-                    "step",
-                    [x, z, p],
-                    [t.u, t.z_next, t.s, t.u0, t.u1],
-                    ["x", "z", "p"],
-                    ["u", "z_next", "s", "u0", "u1"],
-                )
-            elif which == "init":
-                f = ca.Function("init", [self.x0, p], [t.z0], ["x0", "p"], ["z0"])
-            else:
-                raise ValueError(which)
-            self._fn[which] = f
-        return self._fn[which]
+    @cached_property
+    def derivative_function(self) -> ca.Function:
+        """``derivative(x, z, p) -> zdot``: the surface integral's derivative."""
+        return ca.Function(
+            "derivative", [self.x, self.z, self.params.sym], [self.terms.zdot], ["x", "z", "p"], ["zdot"]
+        )
+
+    @cached_property
+    def step_function(self) -> ca.Function:
+        """``step(x, z, p) -> (u, z_next, s, u0, u1)``: one sample of the sampled-data law."""
+        t = self.terms
+        return ca.Function(
+            "step",
+            [self.x, self.z, self.params.sym],
+            [t.u, t.z_next, t.s, t.u0, t.u1],
+            ["x", "z", "p"],
+            ["u", "z_next", "s", "u0", "u1"],
+        )
+
+    @cached_property
+    def init_function(self) -> ca.Function:
+        """``init(x0, p) -> z0``: the surface integral at the initial state."""
+        return ca.Function("init", [self.x0, self.params.sym], [self.terms.z0], ["x0", "p"], ["z0"])
+
+    def linear_gain(self, p: np.ndarray | None = None) -> np.ndarray:
+        """The gain of the law's linear part, -du0/dx (m x n), at parameters ``p`` (default the controller's):
+        K of u0, or (CB)^-1 (CA + k C) for SMC, from the law's own expression."""
+        jac = ca.Function("k_lin", [self.x, self.params.sym], [-ca.jacobian(self.terms.u0, self.x)])
+        pv = self.params.values if p is None else p
+        return np.array(jac(np.zeros(self.n), pv)).reshape(self.m, self.n)
 
     # -- numeric convenience (not for inner loops: each call costs ~20 us) ------------
     def init(self, x0: np.ndarray) -> float:
         """Return the initial surface integral z0 for the initial state x0."""
-        return float(self.function("init")(x0, self.params.values))
+        return float(self.init_function(x0, self.params.values))
 
     def step(self, t: float, x: np.ndarray, z: float) -> tuple[float, float]:
         """One controller sample at period Ts: return (u, z_next)."""
         if self.ts <= 0:
             raise ValueError("step needs a sampled-data controller (ts > 0)")
-        u, z_next, *_ = self.function("step")(x, z, self.params.values)
+        u, z_next, *_ = self.step_function(x, z, self.params.values)
         return float(u), float(z_next)

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from hgdctl.config.design import DesignError, NominalSpec
+from hgdctl.control.spec import NominalSpec
+from hgdctl.core.errors import DesignError
 
 #: |CB| below this is treated as singular (units of C B).
 SINGULAR_CB = 1e-12
@@ -25,7 +26,7 @@ class NominalDesign:
     method: str
     """``mu``, ``place`` or ``lqr``."""
     K: np.ndarray
-    """Gain row (1 x 4), u0 = -K x (V per unit of state)."""
+    """Gain (m x n), u0 = -K x (V per unit of state)."""
     poles: np.ndarray
     """Closed-loop eigenvalues of A - B K, sorted by real part (1/s)."""
     damping: np.ndarray
@@ -41,10 +42,34 @@ class NominalDesign:
 def mu_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, k: float, source: str = "<design>") -> np.ndarray:
     """Return K = (CB)^-1 (CA + kC) of the paper's mu = C x law."""
     C = np.atleast_2d(C)
+    if B.shape[1] != 1:
+        raise DesignError(source, "nominal.method", f"the mu law is single-input; the model has {B.shape[1]} inputs")
     cb = (C @ B).item()
     if abs(cb) < SINGULAR_CB:
         raise DesignError(source, "nominal.C", f"C B = {cb:.3g} is singular; C must weight the input row of B")
     return (C @ A + k * C) / cb
+
+
+def _mu(spec: NominalSpec, A: np.ndarray, B: np.ndarray, source: str) -> np.ndarray:
+    return mu_gain(A, B, np.array(spec.C), spec.k, source)
+
+
+def _place(spec: NominalSpec, A: np.ndarray, B: np.ndarray, source: str) -> np.ndarray:
+    im = spec.poles_im or (0.0,) * len(spec.poles)
+    poles = np.array(spec.poles) + 1j * np.array(im)
+    try:
+        return np.atleast_2d(control.place(A, B, poles))
+    except ValueError as exc:
+        raise DesignError(source, "nominal.poles", f"cannot place these poles: {exc}") from None
+
+
+def _lqr(spec: NominalSpec, A: np.ndarray, B: np.ndarray, source: str) -> np.ndarray:
+    K, _, _ = control.lqr(A, B, np.diag(spec.Q), spec.R * np.eye(B.shape[1]))
+    return np.atleast_2d(K)
+
+
+#: Nominal design methods by name: (spec, A, B, source) -> K (m x n).
+NOMINAL_METHODS = {"mu": _mu, "place": _place, "lqr": _lqr}
 
 
 def design_nominal(spec: NominalSpec, sys: control.StateSpace, source: str = "<design>") -> NominalDesign:
@@ -60,20 +85,11 @@ def design_nominal(spec: NominalSpec, sys: control.StateSpace, source: str = "<d
         Design file name for error messages.
     """
     A, B = np.asarray(sys.A), np.asarray(sys.B)
-    if spec.method == "mu":
-        K = mu_gain(A, B, np.array(spec.C), spec.k, source)
-    elif spec.method == "place":
-        im = spec.poles_im or (0.0,) * len(spec.poles)
-        poles = np.array(spec.poles) + 1j * np.array(im)
-        try:
-            K = np.atleast_2d(control.place(A, B, poles))
-        except ValueError as exc:
-            raise DesignError(source, "nominal.poles", f"cannot place these poles: {exc}") from None
-    elif spec.method == "lqr":
-        K, _, _ = control.lqr(A, B, np.diag(spec.Q), np.array([[spec.R]]))
-        K = np.atleast_2d(K)
-    else:  # pragma: no cover - validated in design.py
-        raise DesignError(source, "nominal.method", f"unknown method {spec.method!r}")
+    try:
+        method = NOMINAL_METHODS[spec.method]
+    except KeyError:
+        raise DesignError(source, "nominal.method", f"unknown method {spec.method!r}") from None
+    K = np.atleast_2d(method(spec, A, B, source))
     K = np.real_if_close(K).astype(float)
     acl = A - B @ K
     poles = np.linalg.eigvals(acl)

@@ -19,6 +19,9 @@ import casadi as ca
 
 from hgdctl.core.symbolic import norm
 
+#: Sampled-data updates of the surface integral: the exact nominal prediction or forward Euler.
+INTEGRATIONS = ("exact", "euler")
+
 
 @dataclass(frozen=True)
 class SurfaceModel:

@@ -76,3 +76,19 @@ def build_library(source: str, name: str, flags: tuple[str, ...] = CFLAGS) -> ct
     lib = ctypes.CDLL(str(lib_path))
     _LOADED[key] = lib
     return lib
+
+
+def flatten(name: str, f: ca.Function) -> ca.Function:
+    """Return f as one SX function named ``name`` with common subexpressions merged (faster C)."""
+    sym = f.sx_in()
+    return ca.Function(name, sym, [ca.cse(o) for o in f.call(sym)], f.name_in(), f.name_out())
+
+
+def work_sizes(functions: list[ca.Function]) -> dict[str, int]:
+    """The largest work-array sizes over CasADi functions generated into one C unit (SZ_ARG, SZ_RES, SZ_IW, SZ_W)."""
+    return {
+        "SZ_ARG": max(f.sz_arg() for f in functions),
+        "SZ_RES": max(f.sz_res() for f in functions),
+        "SZ_IW": max(f.sz_iw() for f in functions),
+        "SZ_W": max(f.sz_w() for f in functions),
+    }

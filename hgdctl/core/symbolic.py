@@ -61,16 +61,34 @@ class ParamSet:
             return np.zeros(0)
         return np.concatenate([v.reshape(-1, order="F") for v in self._values])
 
+    def _index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"{self.prefix}: unknown parameter {name!r}; known: {', '.join(self.names)}") from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.names
+
     def symbol(self, name: str) -> ca.SX:
         """Return the column of symbols that carries one parameter's (nonzero) values."""
-        return self._syms[self.names.index(name)]
+        return self._syms[self._index(name)]
 
     def value(self, name: str) -> np.ndarray:
         """Return one parameter's numeric value."""
-        return self._values[self.names.index(name)]
+        return self._values[self._index(name)]
 
     def with_values(self, **updates: float | np.ndarray) -> np.ndarray:
-        """Return `values` with some named parameters replaced."""
+        """Return `values` with some named parameters replaced.
+
+        Raises
+        ------
+        KeyError
+            A name that is not a parameter of this set (named in the message, with the known names).
+        """
+        unknown = sorted(set(updates) - set(self.names))
+        if unknown:
+            raise KeyError(f"{self.prefix}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(self.names)}")
         parts = []
         for name, v, pattern in zip(self.names, self._values, self._patterns, strict=True):
             if name in updates:
@@ -91,15 +109,19 @@ def norm(x: ca.SX) -> ca.SX:
     return ca.sqrt(ca.dot(x, x) + NORM_GUARD)
 
 
-def switching(s: ca.SX, kind: str, epsilon: ca.SX) -> ca.SX:
-    """Switching function phi(s): ``sign``, ``sat`` (s/epsilon clipped) or ``tanh``.
+#: Switching functions phi(s, epsilon) by name. ``tanh`` is CasADi's own, never the ratio of
+#: exponentials of (37), which overflows.
+SWITCHING = {
+    "sign": lambda s, epsilon: ca.sign(s),
+    "sat": lambda s, epsilon: ca.fmin(1, ca.fmax(-1, s / epsilon)),
+    "tanh": lambda s, epsilon: ca.tanh(s / epsilon),
+}
 
-    ``tanh`` is CasADi's own, never the ratio of exponentials of (37), which overflows.
-    """
-    if kind == "sign":
-        return ca.sign(s)
-    if kind == "sat":
-        return ca.fmin(1, ca.fmax(-1, s / epsilon))
-    if kind == "tanh":
-        return ca.tanh(s / epsilon)
-    raise ValueError(f"unknown switching function {kind!r}")
+
+def switching(s: ca.SX, kind: str, epsilon: ca.SX) -> ca.SX:
+    """Switching function phi(s): ``sign``, ``sat`` (s/epsilon clipped) or ``tanh`` (see `SWITCHING`)."""
+    try:
+        fn = SWITCHING[kind]
+    except KeyError:
+        raise ValueError(f"unknown switching function {kind!r}; use one of {', '.join(SWITCHING)}") from None
+    return fn(s, epsilon)

@@ -112,15 +112,20 @@ def consistent_coefficients(
     )
 
 
+#: Coefficient sets of (13) by name.
+COEFFICIENT_SETS = {
+    "paper": lambda: Coefficients(**PAPER_COEFFICIENTS),
+    "physical": physical_coefficients,
+    "consistent": consistent_coefficients,
+}
+
+
 def coefficients(name: str) -> Coefficients:
-    """Return a named coefficient set: ``paper``, ``physical`` or ``consistent``."""
-    if name == "paper":
-        return Coefficients(**PAPER_COEFFICIENTS)
-    if name == "physical":
-        return physical_coefficients()
-    if name == "consistent":
-        return consistent_coefficients()
-    raise ValueError(f"unknown coefficient set {name!r}")
+    """Return a named coefficient set: ``paper``, ``physical`` or ``consistent`` (see `COEFFICIENT_SETS`)."""
+    try:
+        return COEFFICIENT_SETS[name]()
+    except KeyError:
+        raise ValueError(f"unknown coefficient set {name!r}; use one of {', '.join(COEFFICIENT_SETS)}") from None
 
 
 def phi2u_discrepancy() -> float:

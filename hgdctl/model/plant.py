@@ -1,31 +1,35 @@
-"""[1] The nonlinear harmonic gear drive plant as one CasADi SX expression.
+"""The nonlinear harmonic gear drive plant as one CasADi SX expression.
 
-State x = [q_m, dq_m, q_l, dq_l] (rad, rad/s), input u (V), output the transmission
-error e = q_m / r - q_l (rad). The dynamics are (13)-(14) with
+State x = [q_m, dq_m, q_l, dq_l] (rad, rad/s), input u (V), disturbance d = [Delta phi]
+(rad), output the transmission error e = q_m / r - q_l (rad). The dynamics are (13)-(14) with
 
 - the linear part A x + B u of the chosen coefficient set (the nominal model);
-- Karnopp friction (8)-(11) on each inertia, sliding branch -sgn(dq) f_c (the paper's
-  sgn(q) is a typo) with a position-dependent Coulomb level;
-- the spring torque T_s(theta_eff) of the linear or piecewise (catalog) stiffness,
-  with theta_eff the torsion angle through the backlash model, minus the linear
-  spring already in A (so linear stiffness + dead zone gives K_s * Delta e = T_ul);
+- Karnopp friction (8)-(11) on each inertia (`hgdctl.model.friction`) with a
+  position-dependent Coulomb level;
+- the spring torque T_s(theta_eff) of the linear or piecewise (catalog) stiffness
+  (`hgdctl.model.stiffness`), with theta_eff the torsion angle through the backlash
+  model (`hgdctl.model.backlash`), minus the linear spring already in A (so linear
+  stiffness + dead zone gives K_s * Delta e = T_ul);
 - the mismatched uncertainty Delta A x + Delta B u in every row;
 - an optional voltage limit.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
 import casadi as ca
-import control
 import numpy as np
 
-from hgdctl.config.design import PlantSpec
 from hgdctl.core.symbolic import ParamSet
 from hgdctl.model import params as P
+from hgdctl.model.backlash import backlash_angle, deadzone
+from hgdctl.model.base import PlantModel, PlantTerms
+from hgdctl.model.friction import coulomb_level, karnopp
+from hgdctl.model.spec import PlantSpec
+from hgdctl.model.stiffness import breaks, spring_torque
 
-NX = 4
+__all__ = ["HarmonicDrive", "Plant", "backlash_angle", "deadzone", "held_uniform", "karnopp", "spring_torque"]
 
 
 def held_uniform(rng: np.random.Generator, amplitude: float, n: int, hold: float) -> np.ndarray:
@@ -34,75 +38,7 @@ def held_uniform(rng: np.random.Generator, amplitude: float, n: int, hold: float
     return np.repeat(rng.uniform(-amplitude, amplitude, size=n // k + 1), k)[:n]
 
 
-def deadzone(y: ca.SX, j: ca.SX) -> ca.SX:
-    """Dead zone DZ_j(y): y - j above j, 0 inside the band, y + j below -j."""
-    return ca.if_else(y > j, y - j, ca.if_else(y < -j, y + j, 0))
-
-
-def backlash_angle(theta: ca.SX, dphi: ca.SX, j: ca.SX, model: str) -> ca.SX:
-    """Torsion angle seen by the spring, theta + Delta e, for a backlash model (12).
-
-    ``deadzone``: DZ_j(theta - dphi) (zero torque inside the gap); ``paper``: the literal
-    (12) (Delta e = 0 inside the band); ``none``: theta.
-    """
-    if model == "deadzone":
-        return deadzone(theta - dphi, j)
-    if model == "paper":
-        y = theta - dphi
-        de = ca.if_else(y > j, -dphi - j, ca.if_else(y < -j, -dphi + j, 0))
-        return theta + de
-    if model == "none":
-        return theta
-    raise ValueError(f"unknown backlash model {model!r}")
-
-
-def spring_torque(theta: ca.SX, k: ca.SX, t_break: ca.SX, model: str) -> ca.SX:
-    """Spring torque T_s(theta) (N*m): ``linear`` K1 theta or the ``piecewise`` catalog curve.
-
-    The catalog curve is odd, continuous, with slopes K1, K2, K3 and break torques
-    T1, T2 at theta1 = T1/K1 and theta2 = theta1 + (T2 - T1)/K2.
-    """
-    if model == "linear":
-        return k[0] * theta
-    if model == "piecewise":
-        th1 = t_break[0] / k[0]
-        th2 = th1 + (t_break[1] - t_break[0]) / k[1]
-        a = ca.fabs(theta)
-        mag = ca.if_else(
-            a <= th1, k[0] * a, ca.if_else(a <= th2, t_break[0] + k[1] * (a - th1), t_break[1] + k[2] * (a - th2))
-        )
-        return ca.sign(theta) * mag
-    raise ValueError(f"unknown stiffness model {model!r}")
-
-
-def karnopp(v: ca.SX, psi: ca.SX, f_c: ca.SX, static_ratio: ca.SX, v_stick: ca.SX) -> ca.SX:
-    """Karnopp friction torque (10)-(11) on one inertia (N*m).
-
-    Sticking (|v| < v_stick, |psi| <= f_s): -psi; breakaway: -sgn(psi) f_s; sliding:
-    -sgn(v) f_c. ``psi`` is the net non-friction torque on the inertia.
-    """
-    f_s = static_ratio * f_c
-    stuck = ca.if_else(ca.fabs(psi) <= f_s, -psi, -ca.sign(psi) * f_s)
-    return ca.if_else(ca.fabs(v) < v_stick, stuck, -ca.sign(v) * f_c)
-
-
-@dataclass(frozen=True)
-class PlantTerms:
-    """The pieces of the plant's right-hand side, each a 4-vector SX."""
-
-    nominal: ca.SX
-    """A x + B u (the nominal linear model), rad/s^2."""
-    delta_a: ca.SX
-    """Delta A x."""
-    delta_b: ca.SX
-    """Delta B (multiplies u)."""
-    torques: ca.SX
-    """Friction and spring-correction accelerations (backlash, piecewise stiffness)."""
-    xdot: ca.SX
-    """The whole right-hand side."""
-
-
-class Plant:
+class HarmonicDrive(PlantModel):
     """The harmonic gear drive plant built from a `PlantSpec`.
 
     Parameters
@@ -117,6 +53,12 @@ class Plant:
     params : ParamSet
         Runtime parameters of the symbolic dynamics (``params.values`` are this spec's).
     """
+
+    state_names = ("q_m", "dq_m", "q_l", "dq_l")
+    state_units = ("rad", "rad/s", "rad", "rad/s")
+    input_names = ("u",)
+    output_name = "e"
+    velocity_states = (1, 3)
 
     def __init__(self, spec: PlantSpec) -> None:
         self.spec = spec
@@ -145,18 +87,13 @@ class Plant:
         self._u_max = ps.add("u_max", spec.u_max)
         # The motor side sees the spring torque reflected through the gear in the
         # consistent variant only; the paper's structure applies it unscaled.
-        self._motor_coupling = 1.0 / self.r if spec.coefficients == "consistent" else 1.0
-        self.x = ca.SX.sym("x", NX)
-        self.u = ca.SX.sym("u")
-        self.dphi = ca.SX.sym("dphi")
-        self.terms = self.build(self.x, self.u, self.dphi)
+        self.motor_coupling = 1.0 / self.r if spec.coefficients == "consistent" else 1.0
+        self.x = ca.SX.sym("x", self.A.shape[0])
+        self.u = ca.SX.sym("u", self.B.shape[1])
+        self.d = ca.SX.sym("dphi", 1)
+        self.terms = self.build(self.x, self.u, self.d)
 
-    def nominal_ss(self) -> control.StateSpace:
-        """Return the nominal model as a `control.StateSpace` with output e (rad)."""
-        c = np.array([[1.0 / self.r, 0.0, -1.0, 0.0]])
-        return control.ss(self.A, self.B, c, 0.0, inputs=["u"], outputs=["e"], states=["q_m", "dq_m", "q_l", "dq_l"])
-
-    def error(self, x: ca.SX | np.ndarray) -> ca.SX | np.ndarray:
+    def output(self, x: ca.SX) -> ca.SX:
         """Transmission error e = q_m / r - q_l (rad)."""
         return x[0] * (1.0 / self.r) - x[2]
 
@@ -166,50 +103,85 @@ class Plant:
             return u
         return ca.fmin(self._u_max, ca.fmax(-self._u_max, u))
 
-    def build(self, x: ca.SX, u: ca.SX, dphi: ca.SX) -> PlantTerms:
+    def build(self, x: ca.SX, u: ca.SX, d: ca.SX) -> PlantTerms:
         """Return the plant's right-hand side and its pieces in the parameter symbols."""
         spec = self.spec
         A, B = self._A, self._B
-        j_m, j_l, k, fm, fl = self._j_m, self._j_l, self._k, self._fm, self._fl
+        j_m, j_l, k = self._j_m, self._j_l, self._k
         ua = self.saturate(u)
 
-        theta = x[0] * (1.0 / self.r) - x[2]
-        theta_eff = backlash_angle(theta, dphi, self._j, spec.backlash)
+        theta = self.output(x)
+        theta_eff = backlash_angle(theta, d[0], self._j, spec.backlash)
         # Spring torque beyond the linear K1 * theta already contained in A.
         t_nl = spring_torque(theta_eff, k, self._t_break, spec.stiffness) - k[0] * theta
 
         ax = A @ x
-        nominal = ax + B * ua
+        nominal = ax + B @ ua
         delta_a = self._da * (self._rows * ax)
         delta_b = self._db * B
-        no_fric = nominal + delta_a + delta_b * ua
+        no_fric = nominal + delta_a + delta_b @ ua
         ijm, ijl = self._inv_j_m, self._inv_j_l
-        acc_m = no_fric[1] - self._motor_coupling * t_nl * ijm
+        acc_m = no_fric[1] - self.motor_coupling * t_nl * ijm
         acc_l = no_fric[3] + t_nl * ijl
-        f_cm = self._friction_scale * (fm[0] * x[0] ** 2 + fm[1] * x[0] + fm[2])
-        f_cl = self._friction_scale * (fl[0] * x[2] ** 2 + fl[1] * x[2] + fl[2])
+        f_cm = self._friction_scale * coulomb_level(self._fm, x[0])
+        f_cl = self._friction_scale * coulomb_level(self._fl, x[2])
         fric_m = karnopp(x[1], j_m * acc_m, f_cm, self._static_ratio, self._v_stick)
         fric_l = karnopp(x[3], j_l * acc_l, f_cl, self._static_ratio, self._v_stick)
-        torques = ca.vertcat(0, (fric_m - self._motor_coupling * t_nl) * ijm, 0, (t_nl + fric_l) * ijl)
-        xdot = nominal + delta_a + delta_b * ua + torques
+        torques = ca.vertcat(0, (fric_m - self.motor_coupling * t_nl) * ijm, 0, (t_nl + fric_l) * ijl)
+        xdot = nominal + delta_a + delta_b @ ua + torques
         return PlantTerms(nominal=nominal, delta_a=delta_a, delta_b=delta_b, torques=torques, xdot=xdot)
 
-    def function(self) -> ca.Function:
-        """Return ``f(x, u, dphi, p) -> xdot`` as a CasADi Function."""
-        return ca.Function(
-            "plant",
-            [self.x, self.u, self.dphi, self.params.sym],
-            [self.terms.xdot],
-            ["x", "u", "dphi", "p"],
-            ["xdot"],
-        )
-
-    def dphi_sequence(self, n: int, period: float) -> np.ndarray:
-        """Return the seeded random Delta phi held for ``dphi_hold``, sampled every ``period``.
+    def disturbance_sequence(self, n: int, period: float) -> np.ndarray:
+        """Return the seeded random Delta phi held for ``dphi_hold``, sampled every ``period``, shape (n, 1).
 
         Uniform in +-dphi_amplitude, one new value per hold time (rad).
         """
         spec = self.spec
         if spec.dphi_amplitude == 0.0 or spec.backlash == "none":
-            return np.zeros(n)
-        return held_uniform(np.random.default_rng(spec.dphi_seed), spec.dphi_amplitude, n, spec.dphi_hold / period)
+            return np.zeros((n, 1))
+        seq = held_uniform(np.random.default_rng(spec.dphi_seed), spec.dphi_amplitude, n, spec.dphi_hold / period)
+        return seq.reshape(n, 1)
+
+    def nonlinear_bound(self, limits: np.ndarray, radius: float, box: bool) -> tuple[float, str]:
+        """Certified sup over the region of ||friction + spring-correction accelerations|| (rad/s^2).
+
+        |Karnopp friction| <= f_s(q) in every branch (maximum of the quadratic level over
+        |q| <= limit); the spring correction t_nl = [T_s(a) - K1 a] + K1 (a - theta) with
+        |a - theta| <= j + dphi_max and |a| <= |theta|max + j + dphi_max, its first part
+        maximal at the catalog breakpoints or the end of the range.
+        """
+        spec, pv = self.spec, self.params.value
+        ks = pv("K_s").ravel()
+        scale = float(pv("friction_scale").ravel()[0])
+        ratio = float(pv("static_ratio").ravel()[0])
+
+        def coulomb_max(coef: np.ndarray, qmax: float) -> float:
+            poly = np.polynomial.Polynomial(coef[::-1])  # coef = [s1, s2, s3] of s1 q^2 + s2 q + s3
+            cands = [-qmax, qmax] + [float(r) for r in poly.deriv().roots() if abs(r) <= qmax]
+            return ratio * scale * max(abs(float(poly(c))) for c in cands)
+
+        f_m = coulomb_max(pv("motor_friction").ravel(), limits[0])
+        f_l = coulomb_max(pv("load_friction").ravel(), limits[2])
+        grad = np.abs(self.output_row().ravel())
+        theta_max = float(np.linalg.norm(grad)) * radius if not box else float(grad @ limits)
+        gap = 0.0
+        if spec.backlash != "none":
+            gap = float(pv("backlash_width").ravel()[0]) + spec.dphi_amplitude
+        a_max = theta_max + gap
+        t_break = pv("T_break").ravel()
+        a = ca.SX.sym("a")
+        excess = ca.Function("excess", [a], [spring_torque(a, ca.DM(ks), ca.DM(t_break), spec.stiffness) - ks[0] * a])
+        th1, th2 = breaks(ks, t_break)
+        cands = [c for c in (0.0, th1, th2, a_max) if c <= a_max]
+        t_nl = max(abs(float(excess(c))) for c in cands) + ks[0] * gap
+        row_m = (f_m + self.motor_coupling * t_nl) * float(pv("inv_J_m").ravel()[0])
+        row_l = (t_nl + f_l) * float(pv("inv_J_l").ravel()[0])
+        return math.hypot(row_m, row_l), (
+            "analytic: |Karnopp friction| <= f_s(q) max over |q| in the region, |spring correction| <= "
+            "max|T_s(a) - K1 a| (catalog breakpoints, |a| <= |theta|max + j + dphi_max) + K1 (j + dphi_max), "
+            f"divided by J (motor {row_m:.4g}, load {row_l:.4g} rad/s^2)"
+        )
+
+
+#: The harmonic drive is the toolbox's plant; `Plant` is its public name.
+Plant = HarmonicDrive

@@ -1,0 +1,24 @@
+"""Settings of the gain verification (the ``[verify]`` table of a design file)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: Default safety factor of the gain suggestion: every suggested gain is this times its smallest admissible value.
+SAFETY = 1.2
+
+
+@dataclass(frozen=True)
+class VerifySpec:
+    """The region and the approach rates of the gain verification."""
+
+    radius: float = 0.0
+    """Region ||x|| <= radius; 0 takes the largest ||x|| of the simulated run."""
+    box: tuple[float, ...] = ()
+    """Optional box half-widths per state (rad, rad/s), instead of ``radius``."""
+    epsilon1: float = 1.0
+    """epsilon1 > 0 of (33)."""
+    epsilon2: float = 1.0
+    """epsilon2 > 0 of (35)."""
+    samples: int = 2000
+    """Sample points used to locate worst cases before the certified bound."""

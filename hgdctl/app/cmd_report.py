@@ -1,0 +1,56 @@
+"""``hgdctl report``: one self-contained HTML page for a design review."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from hgdctl.app.options import add_design_arguments
+from hgdctl.core.errors import HgdctlError
+
+#: Controller period used by the report's export section when the design is continuous-time (s).
+DEFAULT_EXPORT_TS = 1e-5
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``report``."""
+    p = sub.add_parser(
+        "report",
+        help="write a self-contained HTML design report",
+        description=(
+            "Write one HTML page (figures embedded) with the design, nominal poles, metrics, gain-verification "
+            "verdicts and C export summary, for a design review."
+        ),
+    )
+    add_design_arguments(p)
+    p.add_argument("-o", "--output", required=True, metavar="FILE.html", help="HTML file to write")
+    p.add_argument("--no-verify", action="store_true", help="leave out the gain verification")
+    p.add_argument("--no-export", action="store_true", help="leave out the C export and its closed-loop check")
+    p.add_argument(
+        "--export-ts",
+        type=float,
+        default=DEFAULT_EXPORT_TS,
+        metavar="SECONDS",
+        help="controller period of the export when the design is continuous (default: %(default)g)",
+    )
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the report page."""
+    out = Path(args.output)
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise HgdctlError(f"-o {out}: the report is HTML; name the file FILE.html")
+    if not (args.export_ts > 0 and math.isfinite(args.export_ts)):
+        raise HgdctlError(f"--export-ts {args.export_ts:g}: must be a positive controller period (s), e.g. 1e-5")
+    from hgdctl.app.report import report_html
+    from hgdctl.config.design import load_design
+    from hgdctl.core.output import atomic_write
+
+    design = load_design(args.design, args.overrides)
+    atomic_write(
+        out, report_html(design, verify=not args.no_verify, export=not args.no_export, export_ts=args.export_ts)
+    )
+    print(f"wrote {out}")
+    return 0

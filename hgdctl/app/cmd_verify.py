@@ -1,0 +1,87 @@
+"""``hgdctl verify``: the QISMC gain conditions of a design, as a table; suggested gains."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import asdict
+from typing import Any
+
+from hgdctl.analysis.spec import SAFETY
+from hgdctl.app.options import add_design_arguments
+from hgdctl.core.errors import HgdctlError
+
+
+def format_report(rep: Any) -> str:
+    """Return the report as readable text: region, bounds, the conditions table, notes."""
+    r = rep.region
+    lines = [
+        f"{rep.design}: QISMC gain verification over "
+        + (
+            f"||x|| <= {r.radius:.6g} ({r.source})"
+            if r.kind == "radius"
+            else f"the box |x_i| <= {list(r.box)} (||x|| <= {r.radius:.6g})"
+        ),
+        "",
+        "bounds:",
+    ]
+    for name, b in asdict(rep.bounds).items():
+        lines.append(f"  {name:6s} = {b['value']:<12.6g} {b['method']}")
+    lines += ["", "| id | holds | margin | worst case ||x|| | min gain | condition |", "|---|---|---|---|---|---|"]
+    for c in rep.conditions:
+        mg = ", ".join(f"{k} {v:.6g}" for k, v in c.min_gain.items()) if c.min_gain else "-"
+        lines.append(
+            f"| {c.id} | {'yes' if c.holds else 'NO'} | {c.margin:.6g} | {c.worst_case['norm_x']:.6g} "
+            f"| {mg} | {c.text} |"
+        )
+    lines += [""] + [f"note: {n}" for n in rep.notes]
+    verdict = (
+        "all conditions hold" if rep.all_hold else "violated: " + ", ".join(c.id for c in rep.conditions if not c.holds)
+    )
+    lines.append(
+        f"{verdict}; reaching law proven over the region: {'yes' if rep.reaching else 'no'} ({rep.elapsed:.2f} s)"
+    )
+    return "\n".join(lines)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``verify``."""
+    p = sub.add_parser(
+        "verify",
+        help="check Assumptions 1-3 and the gain conditions (31), (33)-(36) of a QISMC design",
+        description=(
+            "Derive the uncertainty bounds xi, zeta, beta of DESIGN over its region ([verify] radius or box; "
+            "radius 0 = the largest ||x|| of the simulated run) and check Assumptions 1-3, (31), (33)-(36). "
+            "Exit 0 when all hold, 1 when any is violated, 2 on bad input."
+        ),
+    )
+    add_design_arguments(p)
+    p.add_argument("--json", metavar="FILE", help="write the report (bounds, region, conditions) as JSON")
+    p.add_argument("--suggest", metavar="FILE", help="write a design with the smallest admissible gains x --safety")
+    p.add_argument("--safety", type=float, default=SAFETY, help="safety factor of --suggest (default: %(default)s)")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Verify, print the report, write the requested files; exit 0 when every condition holds."""
+    from hgdctl.config.design import load_design, to_toml
+    from hgdctl.config.verifying import suggest, verify
+    from hgdctl.core.output import atomic_write, json_text
+
+    if args.suggest and not (math.isfinite(args.safety) and args.safety >= 1.0):
+        raise HgdctlError(f"--safety: must be >= 1, got {args.safety!r}")
+    design = load_design(args.design, args.overrides)
+    rep = verify(design)
+    print(format_report(rep))
+    suggested = suggest(design, args.safety, rep) if args.suggest else None
+    if args.json:
+        atomic_write(args.json, json_text(rep.to_dict()))
+    if suggested is not None:
+        atomic_write(args.suggest, to_toml(suggested))
+        c = suggested.controller
+        print(
+            f"suggested (safety {args.safety:g}): zeta0 = {c.zeta0:.6g}, zeta1 = {c.zeta1:.6g}, "
+            f"lambda0 = {c.lambda0:.6g}, lambda1 = {c.lambda1:g}, eta0 = {c.eta0:.6g}, eta1 = {c.eta1:.6g} "
+            f"-> {args.suggest}"
+        )
+    return 0 if rep.all_hold else 1

@@ -1,0 +1,232 @@
+"""Software-in-the-loop check of an export: the compiled C step in the simulator's closed loop.
+
+This sits above both the exporter and the simulator. The C step runs in the simulator's
+own sampled-data driver (`ClosedLoop.run_external`, through the check adapter of
+`CompiledExport`): the same plant RK4, the same held input, the same disturbance, so any
+difference is the controller's. It is compared with the symbolic sampled-data run, and
+the C step alone with the symbolic step at random states.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from hgdctl.codegen.export import CompiledExport
+from hgdctl.core.errors import HgdctlError
+from hgdctl.sim.closedloop import ClosedLoop
+from hgdctl.sim.metrics import KEYS, Metrics, metrics
+from hgdctl.sim.result import SimResult
+
+#: Double export: max relative difference on u and x over the closed-loop run.
+SIL_TOL_DOUBLE = 1e-9
+#: Float export, closed loop: max relative difference on u and x (measured, see the README).
+SIL_TOL_FLOAT = 5e-2
+#: Float export: metrics must agree to 3 significant digits, |a - b| <= this * |b| ...
+METRIC_RTOL_FLOAT = 1e-3
+#: ... or, for the error and time metrics, |a - b| <= this times |e(0)| (error metrics) or the
+#: horizon (settling time): the float resolution of a regulated error near 0.
+METRIC_FLOOR_FLOAT = 1e-5
+#: C step vs the symbolic (double) function at random states, relative to each output's range.
+RANDOM_TOL_DOUBLE = 1e-12
+RANDOM_TOL_FLOAT = 5e-4
+#: Random states of the step check.
+RANDOM_POINTS = 500
+
+
+@dataclass(frozen=True)
+class SilReport:
+    """Result of the software-in-the-loop check of an export.
+
+    Attributes
+    ----------
+    name, real : str
+    rel_u, rel_x : float
+        Max over the run of |C - Python| divided by the max |Python| of the signal (per state for x).
+    random_err : dict
+        Per output of the step (u, z_next, s, u0, u1): max |C - symbolic| over the random states,
+        divided by that output's max |symbolic|.
+    metrics_c, metrics_py : Metrics
+        Metrics of the C closed loop and of the Python sampled-data simulation.
+    metric_rel : dict
+        Relative difference of each metric.
+    tol_sil, tol_random, tol_metrics : float
+        Tolerances applied (``tol_metrics`` is 0 for double: not a criterion there).
+    passed : bool
+    samples : int
+        Controller samples in the run.
+    status : str
+        The C run's status (``ok``, or the first non-zero return code).
+    scenario : str
+        ``design``, or for float the smooth variant the closed loop was checked on.
+    floor : tuple of str
+        Float: metrics whose difference is below `METRIC_FLOOR_FLOAT` times their scale (counted equal).
+    """
+
+    name: str
+    real: str
+    rel_u: float
+    rel_x: float
+    random_err: dict[str, float]
+    metrics_c: Metrics
+    metrics_py: Metrics
+    metric_rel: dict[str, float]
+    tol_sil: float
+    tol_random: float
+    tol_metrics: float
+    passed: bool
+    samples: int
+    status: str = "ok"
+    scenario: str = "design"
+    floor: tuple[str, ...] = ()
+    result_c: SimResult | None = field(default=None, repr=False)
+
+    def summary(self) -> str:
+        """Return a few lines for the terminal."""
+        verdict = "PASS" if self.passed else "FAIL"
+        rnd = max(self.random_err.values())
+        lines = [
+            f"{self.name} ({self.real}): SIL check {verdict} over {self.samples} samples, C run {self.status}, "
+            f"scenario {self.scenario}",
+            f"  closed loop: max rel diff u {self.rel_u:.3g}, x {self.rel_x:.3g} (tolerance {self.tol_sil:g})",
+            f"  step vs symbolic at {RANDOM_POINTS} random states: max rel diff {rnd:.3g} (tolerance "
+            f"{self.tol_random:g})",
+            "  metric            C               Python          rel diff",
+        ]
+        for k in KEYS:
+            lines.append(
+                f"  {k:<17} {getattr(self.metrics_c, k):<15.8g} {getattr(self.metrics_py, k):<15.8g} "
+                f"{self.metric_rel[k]:.3g}"
+            )
+        if self.tol_metrics:
+            lines.append(f"  metrics tolerance (3 significant digits): {self.tol_metrics:g}")
+        if self.floor:
+            lines.append(
+                f"  below float resolution ({METRIC_FLOOR_FLOAT:g} x |e(0)| or horizon), counted equal: "
+                + ", ".join(self.floor)
+            )
+        return "\n".join(lines)
+
+
+def run_c(loop: ClosedLoop, compiled: CompiledExport) -> tuple[SimResult, int]:
+    """Closed loop of the compiled C step with the loop's plant, logged like `ClosedLoop.run`; also the sample count."""
+    c = compiled
+    x0 = np.asarray(loop.simulation.x0, dtype=float)
+    st = c.State()
+    xr = (c.real * c.nx)(*[float(v) for v in x0.astype(c.dtype)])
+    rc = c.init_fn(ctypes.byref(st), xr)
+    if rc != 0:
+        raise HgdctlError(f"{c.exported.name}_init returned {rc} at simulation.x0")
+    result, samples, _ = loop.run_external(c.adapter, ctypes.addressof(st), z0=float(st.z), x0=x0)
+    return result, samples
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    """Max |a - b| over the last axis divided by max |b| (per row), worst row."""
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    if a.shape != b.shape:
+        return math.inf
+    scale = np.maximum(np.max(np.abs(b), axis=1), np.finfo(float).tiny)
+    return float(np.max(np.max(np.abs(a - b), axis=1) / scale))
+
+
+def random_step_check(
+    loop: ClosedLoop, compiled: CompiledExport, ref: SimResult, n: int = RANDOM_POINTS, seed: int = 0
+) -> dict[str, float]:
+    """Compare the C step with the symbolic step at random (x, z); return the relative error per output.
+
+    x is uniform in 1.5 times the box of the reference run's states; z is the surface
+    integral that makes s = 0 at x (the symbolic ``init``) plus a uniform offset of up to
+    max(1.5 times the run's max |s|, 1e-3 max |z|), so the switching function is exercised on
+    both sides and s is not below the resolution of z.
+    """
+    ct = loop.controller
+    p = ct.params.values
+    rng = np.random.default_rng(seed)
+    box = 1.5 * np.max(np.abs(ref.states), axis=1) + 1e-6
+    X = rng.uniform(-1, 1, (ct.n, n)) * box[:, None]
+    X = X.astype(compiled.dtype).astype(float)  # the C sees exactly these numbers
+    Z = np.array(ct.init_function.map(n)(X, p)).ravel()
+    s_scale = max(1.5 * float(np.max(np.abs(ref.s))), 1e-3 * float(np.max(np.abs(Z))), 1e-3)
+    Z = Z + rng.uniform(-1, 1, n) * s_scale
+    Z = Z.astype(compiled.dtype).astype(float)
+    sym = np.array(ca.vertcat(*ct.step_function.map(n)(X, Z[None, :], p)))
+    c = compiled
+    out = np.zeros((5, n))
+    xr, u = (c.real * ct.n)(), c.real(0.0)
+    for i in range(n):
+        st = c.State(z=Z[i], ready=1)
+        xr[:] = X[:, i].tolist()
+        if c.step_fn(ctypes.byref(st), xr, ctypes.byref(u)) != 0:
+            out[:, i] = math.nan
+            continue
+        out[:, i] = [u.value, st.z, st.s, st.u0, st.u1]
+    errs = {}
+    for k, nm in enumerate(("u", "z_next", "s", "u0", "u1")):
+        scale = max(float(np.max(np.abs(sym[k]))), np.finfo(float).tiny)
+        d = np.abs(out[k] - sym[k])
+        errs[nm] = math.inf if not np.all(np.isfinite(d)) else float(np.max(d) / scale)
+    return errs
+
+
+def _metric_scale(key: str, loop: ClosedLoop) -> float:
+    """Resolution scale of a metric: |e(0)| for error metrics, the horizon for times, 0 otherwise."""
+    if key in ("steady_state_error", "max_overshoot"):
+        return abs(float(loop.plant.output_function()(np.array(loop.simulation.x0))))
+    if key == "settling_time":
+        return loop.simulation.horizon
+    return 0.0  # sums and peaks: no floor, 3 significant digits required
+
+
+def check(loop: ClosedLoop, compiled: CompiledExport, scenario: str = "design") -> SilReport:
+    """Check a compiled export of ``loop.controller`` in ``loop``: closed loop, random states, metrics."""
+    real = compiled.exported.real
+    py = loop.run(warn=False)
+    res_c, samples = run_c(loop, compiled)
+    rel_u = _rel(res_c.u, py.u)
+    rel_x = _rel(res_c.states, py.states)
+    rnd = random_step_check(loop, compiled, py)
+    mc, mp = metrics(res_c), metrics(py)
+    mrel, floor = {}, []
+    for k in KEYS:
+        a, b = getattr(mc, k), getattr(mp, k)
+        mrel[k] = 0.0 if a == b else abs(a - b) / max(abs(b), np.finfo(float).tiny)
+        if mrel[k] > METRIC_RTOL_FLOAT and abs(a - b) <= METRIC_FLOOR_FLOAT * _metric_scale(k, loop):
+            floor.append(k)  # below float resolution of the metric: counts as equal
+    if real == "double":
+        tol_sil, tol_rnd, tol_m = SIL_TOL_DOUBLE, RANDOM_TOL_DOUBLE, 0.0
+        ok_m = True
+    else:
+        tol_sil, tol_rnd, tol_m = SIL_TOL_FLOAT, RANDOM_TOL_FLOAT, METRIC_RTOL_FLOAT
+        ok_m = all(v <= tol_m or k in floor for k, v in mrel.items())
+    passed = (
+        res_c.status == "ok"
+        and py.status == "ok"
+        and rel_u <= tol_sil
+        and rel_x <= tol_sil
+        and max(rnd.values()) <= tol_rnd
+        and ok_m
+    )
+    return SilReport(
+        compiled.exported.name,
+        real,
+        rel_u,
+        rel_x,
+        rnd,
+        mc,
+        mp,
+        mrel,
+        tol_sil,
+        tol_rnd,
+        tol_m,
+        passed,
+        samples,
+        res_c.status,
+        scenario,
+        tuple(floor),
+        res_c,
+    )

@@ -1,0 +1,52 @@
+"""Monte Carlo campaigns of a design: its uncertainty set and a loader of its closed loop on any worker."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from hgdctl.campaigns import runner
+from hgdctl.campaigns.setup import Campaign
+from hgdctl.campaigns.store import CampaignError
+from hgdctl.config.build import closed_loop
+from hgdctl.config.design import Design, from_dict, to_toml
+from hgdctl.sim.closedloop import ClosedLoop
+
+
+def load_loop(data: dict[str, Any], source: str, digest: str) -> ClosedLoop:
+    """Rebuild a design's closed loop from its resolved data on a worker, refusing a different resolution."""
+    design = from_dict(data, source)
+    if design.digest() != digest:
+        raise CampaignError(
+            f"{source}: the design resolves differently on this host (digest {design.digest()[:12]} != "
+            f"{digest[:12]}); install the same hgdctl version on every worker"
+        )
+    return closed_loop(design)
+
+
+def campaign_of(design: Design) -> Campaign:
+    """The campaign setup of a design: its ``[montecarlo]`` set, its run, and how to rebuild its loop."""
+    sim = design.simulation
+    return Campaign(
+        name=design.name,
+        source=design.source,
+        digest=design.digest(),
+        data=design.to_dict(),
+        loader=load_loop,
+        montecarlo=design.montecarlo,
+        x0=tuple(sim.x0),
+        horizon=sim.horizon,
+        log_period=sim.log_period,
+        hold=design.plant.dphi_hold,
+        text=to_toml(design),
+    )
+
+
+def draw(design: Design, seed: int, index: int) -> runner.Sample:
+    """Draw run ``index`` of the campaign ``seed`` of a design (`hgdctl.campaigns.runner.draw`)."""
+    return runner.draw(campaign_of(design), seed, index)
+
+
+def campaign(design: Design, n: int, out: str | Path = "montecarlo-out", **kwargs: Any) -> dict[str, Any]:
+    """Run (or resume) a Monte Carlo campaign of a design (`hgdctl.campaigns.runner.campaign`); return its summary."""
+    return runner.campaign(campaign_of(design), n, out=out, **kwargs)

@@ -1,0 +1,30 @@
+"""The design file's string-valued keys and what each name means, in one place.
+
+Every choice names an object of a lower layer (a law class, a model function, a design
+method); their registries are the single list of valid names, so a new law or model is
+known to the design files as soon as it is registered here or in its module.
+"""
+
+from __future__ import annotations
+
+from hgdctl.control.laws import Ismc, Law, NoLaw, Qismc, Smc
+from hgdctl.control.nominal import NOMINAL_METHODS
+from hgdctl.control.surfaces import INTEGRATIONS
+from hgdctl.core.symbolic import SWITCHING
+from hgdctl.model.backlash import BACKLASH_MODELS
+from hgdctl.model.params import COEFFICIENT_SETS
+from hgdctl.model.stiffness import STIFFNESS_MODELS
+
+#: ``controller.kind`` -> the law's class (the only string -> class mapping of the laws).
+LAWS: dict[str, type[Law]] = {cls.kind: cls for cls in (NoLaw, Smc, Ismc, Qismc)}
+
+#: (section, key) -> the valid names of a string-valued key.
+CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
+    ("plant", "coefficients"): tuple(COEFFICIENT_SETS),
+    ("plant", "stiffness"): tuple(STIFFNESS_MODELS),
+    ("plant", "backlash"): tuple(BACKLASH_MODELS),
+    ("nominal", "method"): tuple(NOMINAL_METHODS),
+    ("controller", "kind"): tuple(LAWS),
+    ("controller", "switching"): tuple(SWITCHING),
+    ("controller", "integration"): INTEGRATIONS,
+}

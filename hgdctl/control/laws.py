@@ -1,0 +1,215 @@
+"""The sliding-mode laws, one class each behind one interface.
+
+A law adds its gains to the controller's parameter set and returns its expressions
+(`LawTerms`) in the controller's symbols: u = u0 + u1, the sliding variable s, the
+surface integral's derivative and its sampled-data update, z(0), b(x). With phi the
+switching function:
+
+- `NoLaw` (``none``):  u = u0 = -K x;
+- `Smc` (``smc``):     u = (CB)^-1 (-CAx - k s - eta phi(s)), s = C x;
+- `Ismc` (``ismc``):   u = u0 - (GB)^-1 rho phi(s), G = (B'B)^-1 B', s = G x - z;
+- `Qismc` (``qismc``): u = u0 - b(x)^-1 [(lambda0 + lambda1 ||x||) s + (eta0 + eta1 ||x||) phi(s)],
+  s = 1/2 x'x - z.
+
+A new law is a new subclass; the design file's ``controller.kind`` names are mapped to
+these classes in one place, ``hgdctl.config.build``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import casadi as ca
+import numpy as np
+
+from hgdctl.control import surfaces as S
+from hgdctl.control.nominal import SINGULAR_CB
+from hgdctl.core.errors import DesignError
+from hgdctl.core.symbolic import ParamSet, norm, switching
+
+
+@dataclass(frozen=True)
+class LawTerms:
+    """A law's expressions in the symbols x, z (and the parameters)."""
+
+    u: ca.SX
+    """The command u = u0 + u1 (V)."""
+    u0: ca.SX
+    """Its linear part (the nominal law, or for SMC its equivalent-control part)."""
+    u1: ca.SX
+    """The sliding-mode part."""
+    s: ca.SX
+    """The sliding variable."""
+    zdot: ca.SX
+    """Continuous-time derivative of the surface integral z."""
+    z_next: ca.SX
+    """z after one sample period (sampled-data law)."""
+    z0: ca.SX
+    """z(0) in the initial state x0 (so that s(0) = 0 where the surface has an integral)."""
+    b: ca.SX
+    """b(x) of (19) for QISMC; 1 otherwise."""
+
+
+@dataclass(frozen=True)
+class LawContext:
+    """What a law is built on: the controller's symbols, model and parameter set."""
+
+    x: ca.SX
+    """State (n x 1)."""
+    z: ca.SX
+    """Surface integral (1 x 1)."""
+    x0: ca.SX
+    """Initial state (n x 1), for z(0)."""
+    u0: ca.SX
+    """The nominal law -K x."""
+    model: S.SurfaceModel
+    """Symbols of the nominal model A, B and of the sampled-data prediction Ad, Bd, ts."""
+    A: np.ndarray
+    """Numeric nominal A (for gains computed once, such as G)."""
+    B: np.ndarray
+    """Numeric nominal B (n x 1)."""
+    params: ParamSet
+    """The controller's parameter set: a law adds its gains here."""
+    source: str = "<design>"
+    """Where the settings came from, for error messages."""
+
+
+class Law(ABC):
+    """A sliding-mode layer on top of the nominal law u0 = -K x."""
+
+    kind: ClassVar[str]
+    """The name of the law in design files and C comments."""
+    structural: ClassVar[tuple[str, ...]] = ()
+    """Fields fixed in the compiled structure (a change builds another loop); the others are runtime gains."""
+
+    @abstractmethod
+    def build(self, ctx: LawContext) -> LawTerms:
+        """Declare the gains in ``ctx.params`` and return the law's expressions."""
+
+    def gains(self) -> dict[str, float | tuple[float, ...]]:
+        """The runtime gains by parameter name (the names this law declares)."""
+        if not dataclasses.is_dataclass(self):
+            return {}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in self.structural}
+
+
+def _zero_integral(ctx: LawContext, u: ca.SX, u0: ca.SX, u1: ca.SX, s: ca.SX) -> LawTerms:
+    zero, one = ca.SX(0), ca.SX(1)
+    return LawTerms(u=u, u0=u0, u1=u1, s=s, zdot=zero, z_next=ctx.z, z0=zero, b=one)
+
+
+@dataclass(frozen=True)
+class NoLaw(Law):
+    """No sliding layer: u = u0."""
+
+    kind: ClassVar[str] = "none"
+
+    def build(self, ctx: LawContext) -> LawTerms:
+        return _zero_integral(ctx, ctx.u0, ctx.u0, ca.SX(0), ca.SX(0))
+
+
+@dataclass(frozen=True)
+class Smc(Law):
+    """Classical SMC on the linear surface s = C x with reaching rate k and switching gain eta."""
+
+    kind: ClassVar[str] = "smc"
+    structural: ClassVar[tuple[str, ...]] = ("switching",)
+    C: tuple[float, ...] = ()
+    """Surface row C (the paper's C of mu = C x)."""
+    smc_k: float = 5.0
+    """Reaching rate k (1/s)."""
+    smc_eta: float = 4.0
+    """Switching gain eta (units of s per second)."""
+    switching: str = "tanh"
+    """phi(s): ``sign``, ``sat`` or ``tanh``."""
+    epsilon: float = 1.0
+    """Boundary-layer width of ``sat``/``tanh`` (units of s)."""
+
+    def build(self, ctx: LawContext) -> LawTerms:
+        row = np.asarray(self.C, dtype=float).reshape(1, -1)
+        cb_value = (row @ ctx.B).item()
+        if abs(cb_value) < SINGULAR_CB:
+            raise DesignError(ctx.source, "nominal.C", f"C B = {cb_value:.3g} is singular; the SMC law divides by it")
+        ps, m, x = ctx.params, ctx.model, ctx.x
+        C = ps.add("C", row.ravel())
+        k, eta, eps = ps.add("smc_k", self.smc_k), ps.add("smc_eta", self.smc_eta), ps.add("epsilon", self.epsilon)
+        cb = ca.dot(C, m.B)
+        s = S.smc_surface(x, C)
+        u0 = (-ca.dot(C, m.A @ x) - k * s) / cb
+        u1 = -eta * switching(s, self.switching, eps) / cb
+        return _zero_integral(ctx, u0 + u1, u0, u1, s)
+
+
+@dataclass(frozen=True)
+class Ismc(Law):
+    """Integral SMC (Utkin-Shi) on s = G x - z, G = (B'B)^-1 B', with switching gain rho."""
+
+    kind: ClassVar[str] = "ismc"
+    structural: ClassVar[tuple[str, ...]] = ("switching", "integration")
+    ismc_rho: float = 4.0
+    """Switching gain rho in u1 = -(GB)^-1 rho phi(s) (V)."""
+    switching: str = "tanh"
+    epsilon: float = 1.0
+    integration: str = "exact"
+    """Sampled-data surface integral: ``exact`` nominal prediction or ``euler``."""
+
+    def build(self, ctx: LawContext) -> LawTerms:
+        ps, m, x, z = ctx.params, ctx.model, ctx.x, ctx.z
+        G = ps.add("G", np.linalg.solve(ctx.B.T @ ctx.B, ctx.B.T).reshape(-1))
+        rho, eps = ps.add("ismc_rho", self.ismc_rho), ps.add("epsilon", self.epsilon)
+        s = S.ismc_surface(x, z, G)
+        u1 = -rho * switching(s, self.switching, eps) / ca.dot(G, m.B)
+        u = ctx.u0 + u1
+        return LawTerms(
+            u=u,
+            u0=ctx.u0,
+            u1=u1,
+            s=s,
+            zdot=S.ismc_zdot(x, ctx.u0, G, m),
+            z_next=S.ismc_znext(x, z, u, ctx.u0, u1, G, m, self.integration),
+            z0=S.ismc_z0(ctx.x0, G),
+            b=ca.SX(1),
+        )
+
+
+@dataclass(frozen=True)
+class Qismc(Law):
+    """The paper's quadratic integral SMC (18), (19), (32) on s = 1/2 x'x - z."""
+
+    kind: ClassVar[str] = "qismc"
+    structural: ClassVar[tuple[str, ...]] = ("switching", "integration")
+    sigma: float = 1.0
+    """sigma > 0 of b(x), (19)."""
+    zeta0: float = 0.0
+    zeta1: float = 0.0
+    lambda0: float = 60.0
+    lambda1: float = 0.0
+    eta0: float = 4.0
+    eta1: float = 1.0
+    switching: str = "tanh"
+    epsilon: float = 1.0
+    integration: str = "exact"
+
+    def build(self, ctx: LawContext) -> LawTerms:
+        ps, m, x, z = ctx.params, ctx.model, ctx.x, ctx.z
+        g = {k: ps.add(k, getattr(self, k)) for k in ("sigma", "zeta0", "zeta1", "lambda0", "lambda1", "eta0", "eta1")}
+        eps = ps.add("epsilon", self.epsilon)
+        b = S.b_qismc(x, m.B, g["sigma"], g["zeta0"], g["zeta1"])
+        s = S.qismc_surface(x, z)
+        n = norm(x)
+        phi = switching(s, self.switching, eps)
+        u1 = -((g["lambda0"] + g["lambda1"] * n) * s + (g["eta0"] + g["eta1"] * n) * phi) / b
+        u = ctx.u0 + u1
+        return LawTerms(
+            u=u,
+            u0=ctx.u0,
+            u1=u1,
+            s=s,
+            zdot=S.qismc_zdot(x, u, b, u1, m),
+            z_next=S.qismc_znext(x, z, u, b, u1, m, self.integration),
+            z0=S.qismc_z0(ctx.x0),
+            b=b,
+        )

@@ -1,0 +1,60 @@
+"""Settings of the nominal law and the sliding-mode layer (``[nominal]``, ``[controller]``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class NominalSpec:
+    """The nominal law u0 = -K x on the linear nominal (A, B)."""
+
+    method: str = "mu"
+    """``mu`` (the paper's mu = C x law), ``place`` or ``lqr``."""
+    C: tuple[float, ...] = (221.07, 0.0833, -1.515, 1.0)
+    """Row C of mu = C x (also the SMC surface)."""
+    k: float = 5.0
+    """Rate of mu_dot = -k mu (1/s)."""
+    poles: tuple[float, ...] = ()
+    """Closed-loop poles for ``place``, as [re, im] pairs flattened or real values; see
+    ``poles_im``."""
+    poles_im: tuple[float, ...] = ()
+    """Imaginary parts matching ``poles`` (empty means all real)."""
+    Q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    """Diagonal of the LQR state weight."""
+    R: float = 1.0
+    """LQR input weight (1/V^2)."""
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """The sliding-mode layer."""
+
+    kind: str = "qismc"
+    """``none`` (u = u0), ``smc``, ``ismc`` or ``qismc``."""
+    sigma: float = 1.0
+    """sigma > 0 of b(x), (19)."""
+    zeta0: float = 0.0
+    """zeta0 of b(x), (19)."""
+    zeta1: float = 0.0
+    """zeta1 of b(x), (19)."""
+    lambda0: float = 60.0
+    """lambda0 of u1, (32)."""
+    lambda1: float = 0.0
+    """lambda1 of u1, (32)."""
+    eta0: float = 4.0
+    """eta0 of u1, (32)."""
+    eta1: float = 1.0
+    """eta1 of u1, (32)."""
+    switching: str = "tanh"
+    """phi(s): ``sign``, ``sat`` (sat(s/epsilon)) or ``tanh`` (tanh(s/epsilon), (37))."""
+    epsilon: float = 1.0
+    """Boundary-layer width of ``sat``/``tanh`` (units of s)."""
+    integration: str = "exact"
+    """Sampled-data surface integral: ``exact`` nominal prediction or ``euler`` (README, Simulation)."""
+    smc_k: float = 5.0
+    """SMC reaching rate k in u = (CB)^-1 (-CAx - k s - eta phi(s)) (1/s)."""
+    smc_eta: float = 4.0
+    """SMC switching gain eta (units of s per second)."""
+    ismc_rho: float = 4.0
+    """ISMC switching gain rho in u1 = -(GB)^-1 rho phi(s) (V)."""

@@ -1,0 +1,107 @@
+"""`SimResult`: one logged closed-loop run, with named fields (python-control style)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A logged closed-loop run. Samples are taken every ``log_period``.
+
+    Attributes
+    ----------
+    time : ndarray
+        Log instants (s), shape (N,).
+    states : ndarray
+        The plant state x, shape (n, N) (for the drive [q_m, dq_m, q_l, dq_l], rad, rad/s).
+    u, u0, u1 : ndarray
+        Control input and its nominal and sliding parts (V), shape (N,).
+    e : ndarray
+        The regulated output y(x) of the plant (for the drive the transmission error
+        q_m / r - q_l, rad), shape (N,).
+    s : ndarray
+        Sliding variable (units of the surface), shape (N,).
+    z : ndarray
+        Surface integral state, shape (N,).
+    int_u2, int_e2 : float
+        Integrals of u^2 (V^2 s) and e^2 (rad^2 s) over the run (quadrature states).
+    dt : float
+        Integration step (s).
+    ts : float
+        Controller period (s), 0 for continuous time.
+    log_period : float
+        Logging period (s).
+    status : str
+        ``ok``, or ``diverged``: a non-finite state (the logs stop there) or |state| beyond
+        the simulator's divergence bound.
+    rho_h : float
+        Largest |lambda| dt of the closed-loop Jacobian over the checked states (RK4 is
+        stable below 2.785); 0 when not checked.
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    u: np.ndarray
+    u0: np.ndarray
+    u1: np.ndarray
+    e: np.ndarray
+    s: np.ndarray
+    z: np.ndarray
+    int_u2: float
+    int_e2: float
+    dt: float
+    ts: float
+    log_period: float
+    status: str = "ok"
+    rho_h: float = 0.0
+    name: str = ""
+    meta: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_logs(
+        cls,
+        W: np.ndarray,
+        law: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+        e: np.ndarray,
+        dt: float,
+        ts: float,
+        log_period: float,
+        status: str = "ok",
+        rho_h: float = 0.0,
+        name: str = "",
+    ) -> SimResult:
+        """Build a result from the logged loop state W = [x; z; int u^2; int e^2] ((n + 3) x N),
+        the law's (u, s, u0, u1) and the output e at the same instants."""
+        u, s, u0, u1 = law
+        n = W.shape[0] - 3
+        return cls(
+            time=np.arange(W.shape[1]) * log_period,
+            states=W[:n],
+            u=u,
+            u0=u0,
+            u1=u1,
+            e=np.asarray(e, dtype=float).reshape(-1),
+            s=s,
+            z=W[n],
+            int_u2=float(W[n + 1, -1]),
+            int_e2=float(W[n + 2, -1]),
+            dt=dt,
+            ts=ts,
+            log_period=log_period,
+            status=status,
+            rho_h=rho_h,
+            name=name,
+        )
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """The regulated output e (python-control naming)."""
+        return self.e
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """The control input u (python-control naming)."""
+        return self.u
