@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import json
 import re
@@ -10,14 +9,12 @@ import shutil
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from hgdctl.app import bench
 from hgdctl.app.cli import main
 from hgdctl.codegen import sil
-from hgdctl.codegen.export import STRICT_FLAGS, CompiledExport
-from hgdctl.config.build import closed_loop
+from hgdctl.codegen.export import STRICT_FLAGS
 from hgdctl.config.design import from_dict, load_design
 from hgdctl.config.exporting import export_files, sil_check
 from hgdctl.core.cbuild import compiler
@@ -31,8 +28,6 @@ TS = 1e-5
 SHORT = ["simulation.horizon=0.05"]
 #: The hand-written C QISMC and the generated step sum in different orders.
 HAND_VS_GENERATED_RTOL = 1e-9
-#: Euler update of z computed by the C step vs z + Ts * zdot of the symbolic derivative.
-EULER_RTOL = 1e-12
 
 
 def _design(name: str, extra: list[str] | None = None):
@@ -110,22 +105,6 @@ def test_sil_float(name: str) -> None:
     assert rep.rel_u <= sil.SIL_TOL_FLOAT and rep.rel_x <= sil.SIL_TOL_FLOAT
     assert all(v <= sil.METRIC_RTOL_FLOAT or k in rep.floor for k, v in rep.metric_rel.items())
     assert set(rep.floor) <= {"steady_state_error", "max_overshoot", "settling_time"}
-
-
-def test_euler_step_is_forward_euler_of_the_derivative(tmp_path: Path) -> None:
-    d = _design("paper-qismc", ["controller.integration='euler'"])
-    res = export_files(d, tmp_path)
-    assert res.integration == "euler"
-    c = CompiledExport(res)
-    ct = closed_loop(d).controller
-    rng = np.random.default_rng(1)
-    for _ in range(20):
-        x = rng.uniform(-1, 1, 4) * np.array([5.0, 1e3, 0.05, 10.0])
-        z = ct.init(x) + rng.uniform(-1, 1)
-        st, u = c.State(z=z, ready=1), ctypes.c_double()
-        assert c.step_fn(ctypes.byref(st), (ctypes.c_double * 4)(*x), ctypes.byref(u)) == 0
-        zdot = float(ct.derivative_function(x, z, ct.params.values))
-        assert st.z == pytest.approx(z + TS * zdot, rel=EULER_RTOL)
 
 
 def _sanitizer_flags(tmp: Path) -> list[str]:

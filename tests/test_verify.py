@@ -68,7 +68,8 @@ def test_two_state_bounds_and_conditions_by_hand() -> None:
     # A2: zeta0 = ||Delta g|| exactly, upper part ||g|| - zeta0 - zeta1 R = 0.93.
     assert c["A2"].holds and c["A2"].margin == pytest.approx(0.0, abs=EXACT)
     # (31): r* = sqrt(sigma / zeta1) = 10 > R, so the extremes are at ||x|| = R, x'g = -+||g|| R.
-    assert c["31"].text.startswith(f"0 < Gamma <= 1: Gamma in [{1.14 / 3.24:.6g}, {5.14 / 3.04:.6g}]")
+    assert c["31"].quantities["gamma_min"] == pytest.approx(1.14 / 3.24, rel=EXACT)
+    assert c["31"].quantities["gamma_max"] == pytest.approx(5.14 / 3.04, rel=EXACT)
     assert c["31"].margin == pytest.approx(1 - 5.14 / 3.04, rel=EXACT)
 
 

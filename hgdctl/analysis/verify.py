@@ -169,7 +169,7 @@ def _poly_max(coeffs: list[float], R: float) -> tuple[float, float]:
     p = np.polynomial.Polynomial(coeffs)
     cands = [0.0, R]
     if len(coeffs) > 2:
-        cands += [float(c.real) for c in p.deriv().roots() if abs(c.imag) < 1e-12 and 0.0 < c.real < R]
+        cands += [float(c.real) for c in p.deriv().roots() if abs(float(c.imag)) < 1e-12 and 0.0 < float(c.real) < R]
     vals = [float(p(c)) for c in cands]
     i = int(np.argmax(vals))
     return vals[i], cands[i]

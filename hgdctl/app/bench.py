@@ -216,7 +216,7 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
     from concurrent.futures import ThreadPoolExecutor
 
     from hgdctl.app.reproduce import paper_design
-    from hgdctl.campaigns.runner import Sample, _loop, draw, open_folder, run_local
+    from hgdctl.campaigns.runner import Sample, draw, loop_of, open_folder, run_local
     from hgdctl.campaigns.store import CampaignError, export, read_runs
     from hgdctl.config.campaigning import campaign_of
 
@@ -224,7 +224,7 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
         raise CampaignError("--n and --workers must be positive integers")
     design = paper_design("qismc").replace([f"simulation.horizon={args.horizon!r}", f"simulation.dt={args.dt!r}"])
     setup = campaign_of(design)
-    cl = _loop(setup)
+    cl = loop_of(setup)
     cl.run(warn=False)  # generate + compile, or load from the cache
     samples = [draw(setup, 0, i) for i in range(args.n)]
     n_steps = round(args.horizon / args.dt)
@@ -276,7 +276,8 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
 
 
 def _bench_dask(args: argparse.Namespace, setup: Any, local_rows: list[dict], t_local: float) -> int:
-    from hgdctl.campaigns.runner import SCHEDULER_TIMEOUT, connect_scheduler, open_folder, read_runs, run_dask
+    from hgdctl.campaigns.runner import SCHEDULER_TIMEOUT, connect_scheduler, open_folder, run_dask
+    from hgdctl.campaigns.store import read_runs
 
     try:
         from dask.distributed import Client, LocalCluster
@@ -328,9 +329,9 @@ def _noop(i: int) -> int:
 
 
 def _warm(setup: Any) -> None:
-    from hgdctl.campaigns.runner import _loop
+    from hgdctl.campaigns.runner import loop_of
 
-    _loop(setup)
+    loop_of(setup)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -11,6 +11,7 @@ import argparse
 import importlib
 import sys
 import warnings
+from typing import NoReturn
 
 from hgdctl.core.errors import HgdctlError
 
@@ -28,7 +29,7 @@ COMMAND_MODULES = (
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, like every other bad input
+    def error(self, message: str) -> NoReturn:  # one line, exit 2, like every other bad input
         self.print_usage(sys.stderr)
         self.exit(2, f"hgdctl: error: {message}\n")
 

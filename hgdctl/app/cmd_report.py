@@ -6,11 +6,8 @@ import argparse
 import math
 from pathlib import Path
 
-from hgdctl.app.options import add_design_arguments
+from hgdctl.app.options import DEFAULT_EXPORT_TS, add_design_arguments
 from hgdctl.core.errors import HgdctlError
-
-#: Controller period used by the report's export section when the design is continuous-time (s).
-DEFAULT_EXPORT_TS = 1e-5
 
 
 def register(sub: argparse._SubParsersAction) -> None:

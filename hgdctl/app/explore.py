@@ -4,7 +4,7 @@ An `Explorer` holds one compiled closed loop and re-simulates it for a variant o
 nominal law u0 (poles, LQR weights Q and R, or the mu-law row C and rate k) and of the
 numeric sliding-mode gains, without recompiling: the gain K and every gain of the
 sliding layer are runtime parameters of the compiled loop
-(`hgdctl.simulate.ClosedLoop.parameters_with`). Each evaluation returns an
+(`hgdctl.sim.closedloop.ClosedLoop.parameters_with`). Each evaluation returns an
 `Exploration` (the variant as a validated `Design`, its `NominalDesign`, the nominal
 closed-loop eigenvalues, the `SimResult` and the `Metrics`).
 
@@ -12,9 +12,9 @@ On top of it:
 
 - `Comparison` collects variants or designs side by side (a metrics table, overlaid
   e, u, s and a pole map) and backs ``hgdctl compare``;
-- `hgdctl.report.report_html` writes the self-contained design review page of
+- `hgdctl.app.report.report_html` writes the self-contained design review page of
   ``hgdctl report``;
-- `hgdctl.widgets.U0Panel` and `LayerPanel` are the ipywidgets front ends of the notebooks.
+- `hgdctl.app.widgets.U0Panel` and `LayerPanel` are the ipywidgets front ends of the notebooks.
 """
 
 from __future__ import annotations
@@ -235,13 +235,13 @@ def describe(design: Design) -> str:
         u0 = f"mu k={n.k:g}"
     elif n.method == "place":
         im = n.poles_im or (0.0,) * len(n.poles)
-        u0 = "place " + ", ".join(_fmt_complex(complex(r, i)) for r, i in zip(n.poles, im, strict=True) if i >= 0)
+        u0 = "place " + ", ".join(fmt_complex(complex(r, i)) for r, i in zip(n.poles, im, strict=True) if i >= 0)
     else:
         u0 = "lqr Q=[" + ", ".join(f"{q:.3g}" for q in n.Q) + f"] R={n.R:.3g}"
     return f"{design.controller.kind}, {u0}"
 
 
-def _fmt_complex(z: complex) -> str:
+def fmt_complex(z: complex) -> str:
     if abs(z.imag) < 1e-12 * max(1.0, abs(z.real)):
         return f"{z.real:.4g}"
     return f"{z.real:.4g}{'+' if z.imag >= 0 else '-'}{abs(z.imag):.4g}j"

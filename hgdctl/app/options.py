@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+#: Controller period used by the report's export section when the design is continuous-time (s).
+DEFAULT_EXPORT_TS = 1e-5
+
 
 def add_design_arguments(p: argparse.ArgumentParser, many: bool = False) -> None:
     """Add DESIGN (one or many) and the repeatable --set option."""

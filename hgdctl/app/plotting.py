@@ -16,6 +16,7 @@ from __future__ import annotations
 import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -23,11 +24,12 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from hgdctl.core.output import atomic_write
+from hgdctl.sim.result import SimResult
 
 #: Resolution of written PNG files (dots per inch): sharp at 8 cm column width.
 DPI = 150
 #: Style shared by every figure (matplotlib rcParams names).
-STYLE = {
+STYLE: Any = {  # matplotlib rcParams (typed as Any: rc_context wants its literal key type)
     "font.size": 9,
     "axes.titlesize": 9,
     "axes.labelsize": 9,
@@ -55,7 +57,7 @@ TIME_LABEL = "time t (s)"
 PAPER_FIGURES = {("e", False): 6, ("u", False): 12, ("e", True): 13, ("u", True): 19}
 
 
-def _figure(nrows: int, height: float = 2.0, width: float = 6.4) -> tuple[Figure, np.ndarray]:
+def figure_grid(nrows: int, height: float = 2.0, width: float = 6.4) -> tuple[Figure, np.ndarray]:
     """Return a figure on the Agg canvas and its axes (call inside ``rc_context(STYLE)``)."""
     fig = Figure(figsize=(width, height * nrows), layout="constrained")
     FigureCanvasAgg(fig)
@@ -63,7 +65,7 @@ def _figure(nrows: int, height: float = 2.0, width: float = 6.4) -> tuple[Figure
     return fig, axes
 
 
-def _line(i: int) -> dict:
+def line_style(i: int) -> dict:
     return {"color": COLORS[i % len(COLORS)], "linestyle": DASHES[i % len(DASHES)], "linewidth": 1.2}
 
 
@@ -82,7 +84,7 @@ def save(fig: Figure, path: str | Path) -> Path:
 
 
 def overlay_figure(
-    results: Mapping[str, object] | Sequence[object],
+    results: Mapping[str, SimResult] | Sequence[SimResult],
     signals: Sequence[str] = ("e", "u", "s"),
     title: str | None = None,
     figure_numbers: Mapping[str, int] | None = None,
@@ -106,11 +108,11 @@ def overlay_figure(
     if unknown:
         raise ValueError(f"unknown signal(s) {unknown}; choose from {', '.join(SIGNALS)}")
     with matplotlib.rc_context(STYLE):
-        fig, axes = _figure(len(signals))
+        fig, axes = figure_grid(len(signals))
         for ax, sig in zip(axes, signals, strict=True):
             short, label = SIGNALS[sig]
             for i, (name, r) in enumerate(results.items()):
-                ax.plot(r.time, getattr(r, sig), label=name, **_line(i))
+                ax.plot(r.time, getattr(r, sig), label=name, **line_style(i))
             ax.set_ylabel(label)
             number = (figure_numbers or {}).get(sig)
             ax.set_title(f"{short}(t)" + (f" (cf. paper Fig. {number})" if number else ""), loc="left")
@@ -125,7 +127,7 @@ def overlay_figure(
 
 
 def plot_overlay(
-    results: Mapping[str, object] | Sequence[object],
+    results: Mapping[str, SimResult] | Sequence[SimResult],
     path: str | Path,
     signals: Sequence[str] = ("e", "u", "s"),
     title: str | None = None,
@@ -148,7 +150,7 @@ def pole_figure(poles: Mapping[str, np.ndarray], title: str | None = "Closed-loo
     The real axis is symmetric-log scaled, so a pole at -5 and one at -2400 are both visible.
     """
     with matplotlib.rc_context(STYLE):
-        fig, (ax,) = _figure(1, height=3.0, width=4.8)
+        fig, (ax,) = figure_grid(1, height=3.0, width=4.8)
         markers = ("x", "o", "s", "^", "D", "v", "P")
         reals, right = [], 0.0
         for i, (name, p) in enumerate(poles.items()):

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from hgdctl.app import plotting
-from hgdctl.app.cmd_report import DEFAULT_EXPORT_TS
 from hgdctl.app.explore import explore
+from hgdctl.app.options import DEFAULT_EXPORT_TS
 from hgdctl.config.design import Design, to_toml
 from hgdctl.control.nominal import NominalDesign
 from hgdctl.core.errors import HgdctlError

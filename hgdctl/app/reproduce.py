@@ -187,15 +187,15 @@ def _plot(
     """One paper-style figure: signal ``q`` of the three controllers overlaid (the project's plot style)."""
     import matplotlib
 
-    from hgdctl.app.plotting import STYLE, TIME_LABEL, _figure, _line, save
+    from hgdctl.app.plotting import STYLE, TIME_LABEL, figure_grid, line_style, save
 
     with matplotlib.rc_context(STYLE):
-        fig, (ax,) = _figure(1, height=3.2)
+        fig, (ax,) = figure_grid(1, height=3.2)
         for i, kind in enumerate(KINDS):
             r = results[kind]
             sel = slice(None) if until is None else r.time <= until
             scale = 1.0 if until is None else 1e3
-            ax.plot(r.time[sel] * scale, _signal(r, q)[sel], label=kind.upper(), **_line(i))
+            ax.plot(r.time[sel] * scale, _signal(r, q)[sel], label=kind.upper(), **line_style(i))
         ax.set_xlabel(TIME_LABEL if until is None else "time t (ms)")
         ax.set_ylabel(label)
         ax.set_title(title, loc="left")

@@ -1,6 +1,6 @@
 """ipywidgets front ends of the notebooks: the u0 panel and the sliding-layer panel.
 
-Their callbacks are plain methods over `hgdctl.explore.Explorer`, so they are testable
+Their callbacks are plain methods over `hgdctl.app.explore.Explorer`, so they are testable
 without a browser (set a slider's ``value`` from code and read the results).
 """
 
@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from hgdctl.app import plotting
-from hgdctl.app.explore import Comparison, Exploration, Explorer, _fmt_complex, lqr_variant, mu_variant, place_variant
+from hgdctl.app.explore import Comparison, Exploration, Explorer, fmt_complex, lqr_variant, mu_variant, place_variant
 from hgdctl.app.report import available, metrics_html, verification_html
 from hgdctl.core.errors import HgdctlError
 
@@ -35,7 +35,7 @@ def _pole_layout(eig: np.ndarray) -> tuple[complex, float, float]:
     reals = sorted((z.real for z in eig if z.imag == 0), reverse=True)
     if len(pairs) == 1 and len(reals) == 2:
         return pairs[0], reals[1], reals[0]
-    return DEFAULT_POLES  # type: ignore[return-value]
+    return DEFAULT_POLES
 
 
 class U0Panel:
@@ -113,7 +113,7 @@ class U0Panel:
         self.last = ex
         self.status.value = (
             f"{html.escape(ex.label)}: {ex.result.status}, evaluated in {ex.elapsed * 1e3:.0f} ms; "
-            "eigenvalues " + ", ".join(_fmt_complex(z) for z in ex.eigenvalues) + " (1/s)"
+            "eigenvalues " + ", ".join(fmt_complex(z) for z in ex.eigenvalues) + " (1/s)"
         )
         self.table.value = metrics_html({ex.label: ex.metrics})
         self.plot.value = plotting.png_bytes(plotting.overlay_figure({ex.label: ex.result}, ("e", "u")))

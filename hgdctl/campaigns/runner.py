@@ -90,7 +90,8 @@ def draw(setup: Campaign, seed: int, index: int) -> Sample:
     rows = (1.0,) * nx
     if mc.row_scale:  # drawn last, so the other draws do not depend on it
         rows = tuple(float(rng.uniform(mc.row_scale[2 * i], mc.row_scale[2 * i + 1])) for i in range(nx))
-    return Sample(index, *values, x0=tuple(float(v) for v in x0), dphi=dphi, row_scale=rows)
+    drawn = dict(zip(DRAWN, values, strict=True))
+    return Sample(index=index, **drawn, x0=tuple(float(v) for v in x0), dphi=dphi, row_scale=rows)
 
 
 # -- running (in any process) --------------------------------------------------------------------
@@ -98,7 +99,7 @@ _LOOPS: dict[str, Any] = {}
 _LOCK = threading.Lock()
 
 
-def _loop(setup: Campaign) -> Any:
+def loop_of(setup: Campaign) -> Any:
     """Return the closed loop of a campaign, built once per process."""
     with _LOCK:
         if setup.digest not in _LOOPS:
@@ -135,7 +136,7 @@ def run_sample(cl: Any, sample: Sample) -> dict[str, Any]:
 
 def run_batch(setup: Campaign, seed: int, indices: list[int]) -> list[dict[str, Any]]:
     """Run the campaign's runs ``indices`` (a task of either backend); return their rows."""
-    cl = _loop(setup)
+    cl = loop_of(setup)
     return [run_sample(cl, draw(setup, seed, i)) for i in indices]
 
 
@@ -338,7 +339,7 @@ def run_local(
     bar: Progress | None,
 ) -> None:
     workers = min(workers or os.cpu_count() or 1, len(todo))
-    _loop(setup)  # build (or load) the compiled loop once, before any worker starts
+    loop_of(setup)  # build (or load) the compiled loop once, before any worker starts
     if workers == 1:
         for i in todo:
             _store(db, run_batch(setup, seed, [i]), bar)
@@ -372,7 +373,7 @@ def _init_worker(setup: Campaign) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and keeps what finished
-    _loop(setup)
+    loop_of(setup)
 
 
 def run_dask(

@@ -113,7 +113,7 @@ def summarize(rows: list[dict[str, Any]], setup: Campaign) -> dict[str, Any]:
     stats = {}
     for key in KEYS:
         v = np.array([r[key] for r in ok], dtype=float)
-        entry = {f"p{q}": _quantile(v, q) for q in QUANTILES}
+        entry: dict[str, Any] = {f"p{q}": _quantile(v, q) for q in QUANTILES}
         entry["max"] = float(v.max()) if v.size else math.nan
         entry["max_run"] = int(ok[int(np.argmax(v))]["index"]) if v.size else None
         stats[key] = entry

@@ -162,7 +162,7 @@ def texts(
                 strict=True,
             )
         ),
-        "generator": {"hgdctl": __version__, "casadi": ca.__version__},
+        "generator": {"hgdctl": __version__, "casadi": ca.CasadiMeta.version()},
         **(record or {}),
     }
     digest = record_hash(rec)
@@ -174,7 +174,7 @@ def texts(
         "real": real,
         "hash": digest,
         "version": __version__,
-        "casadi_version": ca.__version__,
+        "casadi_version": ca.CasadiMeta.version(),
         "kind": controller.kind,
         "integration": integration or "none",
         "ts_literal": repr(controller.ts),
@@ -310,4 +310,7 @@ class CompiledExport:
         self.step_fn = getattr(self.lib, f"{name}_step")
         self.step_fn.argtypes = [ctypes.POINTER(self.State), vec, vec]
         self.step_fn.restype = ctypes.c_int
-        self.adapter = ctypes.cast(getattr(self.lib, f"{name}_check_ctrl"), ctypes.c_void_p).value
+        address = ctypes.cast(getattr(self.lib, f"{name}_check_ctrl"), ctypes.c_void_p).value
+        if address is None:  # pragma: no cover - a loaded symbol has an address
+            raise HgdctlError(f"{name}_check_ctrl: not found in the compiled export")
+        self.adapter: int = address

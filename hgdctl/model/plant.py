@@ -157,7 +157,7 @@ class HarmonicDrive(PlantModel):
 
         def coulomb_max(coef: np.ndarray, qmax: float) -> float:
             poly = np.polynomial.Polynomial(coef[::-1])  # coef = [s1, s2, s3] of s1 q^2 + s2 q + s3
-            cands = [-qmax, qmax] + [float(r) for r in poly.deriv().roots() if abs(r) <= qmax]
+            cands = [-qmax, qmax] + [float(r) for r in poly.deriv().roots() if abs(float(r)) <= qmax]
             return ratio * scale * max(abs(float(poly(c))) for c in cands)
 
         f_m = coulomb_max(pv("motor_friction").ravel(), limits[0])

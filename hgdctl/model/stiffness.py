@@ -14,11 +14,11 @@ def breaks(k: Any, t_break: Any) -> tuple[Any, Any]:
     return th1, th1 + (t_break[1] - t_break[0]) / k[1]
 
 
-def _linear(theta: ca.SX, k: ca.SX, t_break: ca.SX) -> ca.SX:
+def _linear(theta: Any, k: Any, t_break: Any) -> Any:
     return k[0] * theta
 
 
-def _piecewise(theta: ca.SX, k: ca.SX, t_break: ca.SX) -> ca.SX:
+def _piecewise(theta: Any, k: Any, t_break: Any) -> Any:
     th1, th2 = breaks(k, t_break)
     a = ca.fabs(theta)
     mag = ca.if_else(
@@ -28,11 +28,11 @@ def _piecewise(theta: ca.SX, k: ca.SX, t_break: ca.SX) -> ca.SX:
 
 
 #: Stiffness models by name: (theta, slopes K, break torques T) -> spring torque (N*m).
-STIFFNESS_MODELS: dict[str, Callable[[ca.SX, ca.SX, ca.SX], ca.SX]] = {"linear": _linear, "piecewise": _piecewise}
+STIFFNESS_MODELS: dict[str, Callable[[Any, Any, Any], Any]] = {"linear": _linear, "piecewise": _piecewise}
 
 
-def spring_torque(theta: ca.SX, k: ca.SX, t_break: ca.SX, model: str) -> ca.SX:
-    """Spring torque T_s(theta) (N*m): ``linear`` K1 theta or the ``piecewise`` catalog curve.
+def spring_torque(theta: Any, k: Any, t_break: Any, model: str) -> Any:
+    """Spring torque T_s(theta) (N*m): ``linear`` K1 theta or the ``piecewise`` catalog curve (SX or DM).
 
     The catalog curve is odd, continuous, with slopes K1, K2, K3 and break torques
     T1, T2 at theta1 = T1/K1 and theta2 = theta1 + (T2 - T1)/K2 (`breaks`).
