@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from hgdctl.control.controller import Controller
-from hgdctl.core.cbuild import build_library, compiler, flatten, work_sizes
+from hgdctl.core.cbuild import build_library, compiler, flatten, generate, work_sizes
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.templates import render
 from hgdctl.core.version import __version__
@@ -104,14 +104,8 @@ def _check_name(name: str) -> None:
 
 
 def generate_code(functions: list[ca.Function], name: str) -> str:
-    """Return CasADi's C of ``functions`` (internal symbols prefixed with ``name``), real type ``<name>_real``."""
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_real": f"{name}_real", "casadi_int": "int"})
-        for f in functions:
-            cg.add(f)
-        cg.generate(tmp + os.sep)
-        text = (Path(tmp) / f"{name}.c").read_text()
-    return _void_parameters(text)
+    """Return CasADi's C of ``functions`` with real type ``<name>_real`` and int, every parameter marked used."""
+    return _void_parameters(generate(functions, name, real=f"{name}_real", integer="int"))
 
 
 _SIGNATURE = re.compile(r"^(?:static |CASADI_SYMBOL_EXPORT )[^;=(]*\(([^()]*)\)\s*\{\s*$")

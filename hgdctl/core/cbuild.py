@@ -43,10 +43,17 @@ def cache_dir() -> Path:
     return path
 
 
-def generate(functions: list[ca.Function], name: str) -> str:
-    """Return the C source of CasADi functions (one translation unit, no main)."""
+def generate(functions: list[ca.Function], name: str, real: str = "double", integer: str | None = None) -> str:
+    """Return the C source of CasADi functions (one translation unit, no main).
+
+    ``real`` and ``integer`` name the C types CasADi's code uses for ``casadi_real`` and
+    ``casadi_int`` (default: double and CasADi's own integer type).
+    """
+    options: dict[str, object] = {"with_header": False, "casadi_real": real}
+    if integer is not None:
+        options["casadi_int"] = integer
     with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_real": "double"})
+        cg = ca.CodeGenerator(f"{name}.c", options)
         for f in functions:
             cg.add(f)
         cg.generate(tmp + os.sep)
