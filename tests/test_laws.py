@@ -63,7 +63,7 @@ def test_symbolic_step_equals_the_numpy_law(name: str, extra: list[str]) -> None
     rng = np.random.default_rng(3)
     for x in _points(rng):
         z = float(ctrl.init(x)) + rng.uniform(-2, 2)
-        got = np.array([float(v) for v in ctrl.step_function(x, z, ctrl.params.values)])
+        got = np.array([float(v) for v in ctrl.step_function(x, z, ctrl.params.values)][:5])  # u_cmd = u
         want = np.array(_oracle(d, ctrl, x, z))
         scale = np.maximum(np.abs(want), [1.0, abs(z) + 1.0, abs(z) + 1.0, 1.0, 1.0])
         assert np.all(np.abs(got - want) <= ORACLE_RTOL * scale), (got, want)

@@ -139,7 +139,7 @@ def test_paper_uncertain_scenario_reports_assumption_2() -> None:
     assert a2.min_gain["zeta0"] == pytest.approx(dB, rel=EXACT)
     assert "||Delta g|| > zeta1 ||x|| + zeta0" in a2.text
     assert not rep.all_hold and not rep.reaching
-    assert [c.id for c in rep.conditions] == list(CONDITION_IDS)
+    assert [c.id for c in rep.conditions] == [c for c in CONDITION_IDS if c != "U"]  # (U) only with an amplifier limit
     assert rep.region.source.startswith("largest ||x|| of the simulated run")
     assert elapsed < TIME_LIMIT
 
@@ -224,7 +224,9 @@ def test_cli_json_and_suggest(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
     )
     assert code == 1 and "| 36 | NO |" in out
     data = json.loads(js.read_text())
-    assert [c["id"] for c in data["conditions"]] == list(CONDITION_IDS)
+    assert [c["id"] for c in data["conditions"]] == [
+        c for c in CONDITION_IDS if c != "U"
+    ]  # (U) only with an amplifier limit
     for c in data["conditions"]:
         assert {"id", "holds", "margin", "worst_case", "min_gain", "method"} <= set(c)
     assert data["region"]["radius"] == 200.0

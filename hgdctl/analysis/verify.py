@@ -42,7 +42,7 @@ ZETA_FLOOR = 1e-6
 #: Seed of the sample points that confirm the bounds.
 SAMPLE_SEED = 0
 
-CONDITION_IDS = ("A1", "A2", "A3", "33", "34", "35", "36", "31")
+CONDITION_IDS = ("A1", "A2", "A3", "33", "34", "35", "36", "31", "U")
 
 
 class VerifyError(HgdctlError):
@@ -366,6 +366,34 @@ def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]
     return b, out
 
 
+def command_condition(u_max: float, bounds: Bounds, k: Gains, s_bound: float, R: float, K: np.ndarray) -> Condition:
+    """(U): the law's command stays within the amplifier's voltage limit over ||x|| <= R.
+
+    With |u0| <= beta0 + beta1 ||x|| (A3), b(x) >= sigma and |phi| <= 1, while the trajectory is in the
+    boundary layer |s| <= s_bound (epsilon for sat/tanh, 0 for sign): |u| <= beta0 + beta1 r +
+    [(lambda0 + lambda1 r) s_bound + eta0 + eta1 r] / sigma, linear in r = ||x||, so the region where
+    the command stays within u_max is r <= r_U, in closed form.
+    """
+    b0, b1 = bounds.beta0.value, bounds.beta1.value
+    c0 = b0 + (k.lambda0 * s_bound + k.eta0) / k.sigma
+    c1 = b1 + (k.lambda1 * s_bound + k.eta1) / k.sigma
+    r_u = (u_max - c0) / c1 if c1 > 0 else (math.inf if c0 <= u_max else -math.inf)
+    at_r = c0 + c1 * R
+    x = (R * K / np.linalg.norm(K)).tolist() if np.linalg.norm(K) > 0 else None
+    return Condition(
+        "U",
+        r_u >= R,
+        r_u - R,
+        {"norm_x": min(R, max(r_u, 0.0)), "x": x},
+        None,
+        "exact: |u| <= beta0 + beta1 ||x|| + [(lambda0 + lambda1 ||x||) |s| + eta0 + eta1 ||x||] / sigma, linear "
+        f"in ||x||, with |s| <= {s_bound:g} (the boundary layer)",
+        f"|u| <= u_max = {u_max:g} V over the region: the bound is {at_r:.6g} V at ||x|| = {R:.6g}; the command "
+        + (f"stays within the limit for ||x|| <= {r_u:.6g}" if r_u > 0 else "exceeds the limit even at x = 0"),
+        {"r_U": r_u, "u_bound": at_r, "u_max": u_max},
+    )
+
+
 # -- from a plant and a controller -----------------------------------------------------
 def state_limits(region: Region, n: int) -> np.ndarray:
     """Largest |x_i| in the region, per state."""
@@ -479,6 +507,28 @@ def _verify(
     if not math.isfinite(model.xi0.value):
         raise VerifyError(f"{source}: verify: xi0 is not finite over ||x|| <= {region.radius:g}; reduce the region")
     bounds, conds = check(model, gains, region.radius)
+    limit_notes: list[str] = []
+    amp = getattr(ctrl, "amplifier", None)
+    if amp is not None and amp.u_max > 0:
+        s_bound = 0.0 if getattr(ctrl.law, "switching", "tanh") == "sign" else float(getattr(ctrl.law, "epsilon", 0.0))
+        cond_u = command_condition(amp.u_max, bounds, gains, s_bound, region.radius, model.K)
+        r_u = cond_u.quantities["r_U"]
+        if 0 < r_u < region.radius:
+            # The unsaturated reaching analysis applies only where the command stays within the limit.
+            region = Region(
+                region.kind if region.kind == "radius" else "radius",
+                r_u,
+                (),
+                f"limit region of (U), within {region.source}",
+            )
+            bounds, conds = check(model, gains, r_u)
+            limit_notes.append(
+                f"(U): the command reaches u_max = {amp.u_max:g} V beyond ||x|| = {r_u:.6g}; the other conditions are "
+                "checked over that smaller region"
+            )
+        conds.append(cond_u)
+    elif amp is not None:
+        limit_notes.append("(U) not checked: the current limit's voltage band depends on the motor speed")
     for b in asdict(bounds).values():
         if not math.isfinite(b["value"]):
             raise VerifyError(f"{source}: a bound is not finite ({b['method']}); reduce the region")
@@ -486,7 +536,7 @@ def _verify(
     notes = [_confirm(plant, ctrl, region, bounds, conds, gains, samples, amplitude)]
     if region.kind == "box":
         notes.append(f"box region: the conditions are checked for ||x|| up to the box corner {region.radius:.6g}")
-    notes += list(extra_notes)
+    notes += list(extra_notes) + limit_notes
     reaching_ids = ("33", "34", "35", "36")
     a2 = next(c for c in conds if c.id == "A2")
     a2_bound = a2.min_gain is not None and gains.zeta0 >= a2.min_gain["zeta0"]

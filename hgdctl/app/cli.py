@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "hgdctl.app.cmd_export",
     "hgdctl.app.cmd_compare",
     "hgdctl.app.cmd_report",
+    "hgdctl.app.cmd_tune",
     "hgdctl.app.cmd_montecarlo",
     "hgdctl.app.bench",
 )

@@ -237,7 +237,7 @@ def describe(design: Design) -> str:
         im = n.poles_im or (0.0,) * len(n.poles)
         u0 = "place " + ", ".join(fmt_complex(complex(r, i)) for r, i in zip(n.poles, im, strict=True) if i >= 0)
     else:
-        u0 = "lqr Q=[" + ", ".join(f"{q:.3g}" for q in n.Q) + f"] R={n.R:.3g}"
+        u0 = "lqr Q=[" + (", ".join(f"{q:.3g}" for q in n.Q) or "I") + f"] R={n.R:.3g}"
     return f"{design.controller.kind}, {u0}"
 
 

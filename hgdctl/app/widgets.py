@@ -63,7 +63,9 @@ class U0Panel:
             "slow": w.FloatSlider(value=slow, min=-1000.0, max=-0.5, description="real pole 2 (1/s)", **opts),
             "R": w.FloatLogSlider(value=base.R, base=10, min=-10, max=2, description="LQR R (1/V²)", **opts),
         }
-        for i, (name, q) in enumerate(zip(("q_m", "dq_m", "q_l", "dq_l"), base.Q, strict=True)):
+        for i, (name, q) in enumerate(
+            zip(explorer.loop.plant.state_names, base.Q or (1.0,) * explorer.loop.n, strict=True)
+        ):
             self.sliders[f"Q{i}"] = w.FloatLogSlider(
                 value=q, base=10, min=-4, max=12, description=f"LQR Q {name}", **opts
             )

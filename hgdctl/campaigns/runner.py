@@ -37,19 +37,21 @@ from hgdctl.campaigns.spec import SCHEDULER_TIMEOUT
 from hgdctl.campaigns.store import (
     DATABASE,
     DRAWN,
-    ROW_COLUMNS,
-    X0_COLUMNS,
     CampaignError,
+    columns,
     connect,
     create,
     export,
     finished,
     identity_of,
+    row_columns,
     store,
+    x0_columns,
 )
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.output import atomic_write
 from hgdctl.model.plant import held_uniform
+from hgdctl.model.spec import PlantSpec
 from hgdctl.sim.metrics import KEYS, metrics
 
 #: A Dask task should hold about this many seconds of runs (amortises scheduling).
@@ -82,7 +84,7 @@ def draw(setup: Campaign, seed: int, index: int) -> Sample:
     mc = setup.montecarlo
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
     values = [float(rng.uniform(*getattr(mc, key))) for key in DRAWN]
-    spread = np.array(mc.x0_spread)
+    spread = np.array(mc.x0_spread or (0.0,) * len(setup.x0))
     x0 = np.array(setup.x0) + rng.uniform(-spread, spread)
     amp = values[-1]
     dphi = held_uniform(rng, amp, setup.n_log, setup.hold / setup.log_period)
@@ -122,8 +124,9 @@ def run_sample(cl: Any, sample: Sample) -> dict[str, Any]:
     result = cl.run(p=p, x0=np.array(sample.x0), disturbance=sample.dphi, warn=False)
     row: dict[str, Any] = {"index": sample.index}
     row.update({key: getattr(sample, key) for key in DRAWN})
-    row.update(dict(zip(X0_COLUMNS, sample.x0, strict=True)))
-    row.update(dict(zip(ROW_COLUMNS, sample.row_scale, strict=True)))
+    states = tuple(cl.plant.state_names)
+    row.update(dict(zip(x0_columns(states), sample.x0, strict=True)))
+    row.update(dict(zip(row_columns(states), sample.row_scale, strict=True)))
     row["status"] = result.status
     row["rho_h"] = float(result.rho_h)
     if result.status == "ok":
@@ -180,7 +183,9 @@ def _batches(indices: list[int], size: int) -> list[list[int]]:
     return [indices[i : i + size] for i in range(0, len(indices), size)]
 
 
-def open_folder(out: Path, identity: dict[str, str], resume: bool) -> sqlite3.Connection:
+def open_folder(
+    out: Path, identity: dict[str, str], resume: bool, names: tuple[str, ...] | None = None
+) -> sqlite3.Connection:
     """Open (or create) the campaign database in ``out`` after checking it holds this campaign."""
     path = out / DATABASE
     if path.exists():
@@ -208,7 +213,7 @@ def open_folder(out: Path, identity: dict[str, str], resume: bool) -> sqlite3.Co
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out, prefix=".campaign-"))
     db = connect(tmp / DATABASE)
-    create(db, identity)
+    create(db, identity, names or columns(PlantSpec().states))
     db.close()
     for suffix in ("-wal", "-shm"):
         (tmp / (DATABASE + suffix)).unlink(missing_ok=True)
@@ -291,7 +296,7 @@ def campaign(
     if scheduler is not None and client is None:
         client = own_client = connect_scheduler(scheduler, timeout)  # before anything is written
     try:
-        db = open_folder(out, identity, resume)
+        db = open_folder(out, identity, resume, columns(setup.states or PlantSpec().states))
         try:
             atomic_write(out / "design.toml", setup.text)
             todo = [i for i in range(n) if i not in finished(db)]

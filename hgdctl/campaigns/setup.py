@@ -31,6 +31,8 @@ class Campaign:
     """Hold time of each drawn Delta phi value (s)."""
     text: str = ""
     """The resolved design as text, written beside the results (``design.toml``)."""
+    states: tuple[str, ...] = ()
+    """Names of the plant's states (the x0 columns of the results)."""
 
     @property
     def n_log(self) -> int:

@@ -25,8 +25,8 @@ class MonteCarloSpec:
     row_scale: tuple[float, ...] = ()
     """Per-row ranges of the Delta A multipliers r_i, [min1, max1, ..., min4, max4]; empty:
     every row takes the same drawn ``uncertainty_scale`` (r_i = 1)."""
-    x0_spread: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
-    """Half-width of a uniform spread around x0, per state."""
+    x0_spread: tuple[float, ...] = ()
+    """Half-width of a uniform spread around x0, per state; empty: no spread."""
     max_abs_u: float = 1e6
     """Limit on max|u| (V) counted in the summary."""
     max_settling_time: float = 0.2

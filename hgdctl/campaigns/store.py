@@ -21,19 +21,32 @@ import numpy as np
 from hgdctl.campaigns.setup import Campaign
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.output import atomic_write, json_text
-from hgdctl.model.plant import HarmonicDrive
+from hgdctl.model.spec import PlantSpec
 from hgdctl.sim.metrics import KEYS, UNITS, conventions
 
 #: Name of the campaign database inside the output folder.
 DATABASE = "campaign.sqlite"
 #: Drawn quantities of a run (besides x0), in storage order.
 DRAWN = ("uncertainty_scale", "uncertainty_b_scale", "friction_scale", "backlash_width", "dphi_amplitude")
-#: Initial-state columns.
-X0_COLUMNS = tuple(f"x0_{s}" for s in HarmonicDrive.state_names)
-#: Per-row Delta A multipliers (1 unless ``montecarlo.row_scale`` is given).
-ROW_COLUMNS = tuple(f"row_scale_{i + 1}" for i in range(len(HarmonicDrive.state_names)))
-#: Every column of a run, in the order of ``runs.csv``.
-COLUMNS = ("index", *DRAWN, *X0_COLUMNS, *ROW_COLUMNS, "status", "rho_h", *KEYS)
+
+
+def x0_columns(states: tuple[str, ...]) -> tuple[str, ...]:
+    """Initial-state columns of a plant with these state names."""
+    return tuple(f"x0_{s}" for s in states)
+
+
+def row_columns(states: tuple[str, ...]) -> tuple[str, ...]:
+    """Per-row Delta A multipliers (1 unless ``montecarlo.row_scale`` is given)."""
+    return tuple(f"row_scale_{i + 1}" for i in range(len(states)))
+
+
+def columns(states: tuple[str, ...]) -> tuple[str, ...]:
+    """Every column of a run, in the order of ``runs.csv``, for a plant with these state names."""
+    return ("index", *DRAWN, *x0_columns(states), *row_columns(states), "status", "rho_h", *KEYS)
+
+
+#: The columns of the four-state drive.
+COLUMNS = columns(PlantSpec().states)
 #: Quantiles reported in the summary (percent).
 QUANTILES = (5, 50, 95)
 #: Number of worst runs listed in the summary.
@@ -52,9 +65,9 @@ def connect(path: Path) -> sqlite3.Connection:
     return db
 
 
-def create(db: sqlite3.Connection, identity: dict[str, str]) -> None:
+def create(db: sqlite3.Connection, identity: dict[str, str], names: tuple[str, ...] = COLUMNS) -> None:
     cols = ", ".join(
-        f'"{c}" ' + ("INTEGER PRIMARY KEY" if c == "index" else "TEXT" if c == "status" else "REAL") for c in COLUMNS
+        f'"{c}" ' + ("INTEGER PRIMARY KEY" if c == "index" else "TEXT" if c == "status" else "REAL") for c in names
     )
     db.execute("BEGIN")
     db.execute("CREATE TABLE campaign (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
@@ -69,17 +82,23 @@ def identity_of(db: sqlite3.Connection) -> dict[str, str]:
 
 def store(db: sqlite3.Connection, rows: list[dict[str, Any]]) -> None:
     """Insert finished runs in one transaction; a run already present is kept (runs are deterministic)."""
-    marks = ", ".join("?" * len(COLUMNS))
-    names = ", ".join(f'"{c}"' for c in COLUMNS)
+    cols = table_columns(db)
+    marks = ", ".join("?" * len(cols))
+    names = ", ".join(f'"{c}"' for c in cols)
     db.execute("BEGIN IMMEDIATE")
     try:
         db.executemany(
-            f"INSERT OR IGNORE INTO runs ({names}) VALUES ({marks})", [tuple(r[c] for c in COLUMNS) for r in rows]
+            f"INSERT OR IGNORE INTO runs ({names}) VALUES ({marks})", [tuple(r[c] for c in cols) for r in rows]
         )
         db.execute("COMMIT")
     except BaseException:
         db.execute("ROLLBACK")
         raise
+
+
+def table_columns(db: sqlite3.Connection) -> tuple[str, ...]:
+    """The columns of the campaign's runs table, in order."""
+    return tuple(r[1] for r in db.execute("PRAGMA table_info(runs)").fetchall())
 
 
 def finished(db: sqlite3.Connection) -> set[int]:
@@ -94,11 +113,12 @@ def read_runs(out: str | Path) -> list[dict[str, Any]]:
         raise CampaignError(f"{out}: holds no campaign ({DATABASE} missing)")
     db = connect(path)
     try:
-        names = ", ".join(f'"{c}"' for c in COLUMNS)
+        cols = table_columns(db)
+        names = ", ".join(f'"{c}"' for c in cols)
         rows = db.execute(f'SELECT {names} FROM runs ORDER BY "index"').fetchall()
     finally:
         db.close()
-    return [{c: (math.nan if v is None else v) for c, v in zip(COLUMNS, r, strict=True)} for r in rows]
+    return [{c: (math.nan if v is None else v) for c, v in zip(cols, r, strict=True)} for r in rows]
 
 
 # -- summary ---------------------------------------------------------------------------------------
@@ -214,8 +234,9 @@ def _histograms(rows: list[dict[str, Any]], setup: Campaign) -> bytes:
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(14, 6.5), layout="constrained")
-    axes = fig.subplots(2, 4).ravel()
+    ncols = math.ceil(len(KEYS) / 2)
+    fig = Figure(figsize=(3.5 * ncols, 6.5), layout="constrained")
+    axes = fig.subplots(2, ncols).ravel()[: len(KEYS)]
     ok = [r for r in rows if r["status"] == "ok"]
     for ax, key in zip(axes, KEYS, strict=True):
         v = np.array([r[key] for r in ok], dtype=float)
@@ -236,9 +257,10 @@ def export(out: Path, setup: Campaign, seed: int) -> dict[str, Any]:
     rows = read_runs(out)
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(COLUMNS)
+    cols = tuple(rows[0]) if rows else COLUMNS
+    writer.writerow(cols)
     for r in rows:
-        writer.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in COLUMNS])
+        writer.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols])
     atomic_write(out / "runs.csv", text.getvalue())
     summary = summarize(rows, setup)
     summary["seed"] = seed

@@ -59,7 +59,16 @@ def build(design: Design, ts: float | None = None) -> Parts:
     nominal = design_nominal(design.nominal, plant.nominal_ss(), design.source)
     law = make_law(design)
     period = design.simulation.ts if ts is None else ts
-    controller = Controller(law, nominal, plant.A, plant.B, ts=period, source=design.source)
+    controller = Controller(
+        law,
+        nominal,
+        plant.A,
+        plant.B,
+        ts=period,
+        source=design.source,
+        amplifier=plant.amplifier,
+        anti_windup=design.controller.anti_windup == "applied",
+    )
     return Parts(plant, nominal, law, controller)
 
 

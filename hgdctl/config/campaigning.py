@@ -39,6 +39,7 @@ def campaign_of(design: Design) -> Campaign:
         log_period=sim.log_period,
         hold=design.plant.dphi_hold,
         text=to_toml(design),
+        states=design.plant.states,
     )
 
 

@@ -27,4 +27,5 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("controller", "kind"): tuple(LAWS),
     ("controller", "switching"): tuple(SWITCHING),
     ("controller", "integration"): INTEGRATIONS,
+    ("controller", "anti_windup"): ("applied", "none"),
 }

@@ -26,8 +26,7 @@ from hgdctl.campaigns.spec import MonteCarloSpec
 from hgdctl.config.choices import CHOICES
 from hgdctl.control.spec import ControllerSpec, NominalSpec
 from hgdctl.core.errors import DesignError
-from hgdctl.model.plant import HarmonicDrive
-from hgdctl.model.spec import PlantSpec
+from hgdctl.model.spec import DRIVE_DATA, PlantSpec
 from hgdctl.sim.spec import SimulationSpec
 
 __all__ = [
@@ -210,24 +209,32 @@ def validate(d: Design) -> None:
         f"{d.name!r} is not a C identifier; use letters, digits and _ (e.g. 'paper_qismc')",
     )
     p, n, c, s = d.plant, d.nominal, d.controller, d.simulation
-    nx = len(HarmonicDrive.state_names)  # the drive's state count, from the model
-    states = ", ".join(HarmonicDrive.state_names)
+    nx = len(p.states)  # the drive's state count, from the model (five with the armature current)
+    states = ", ".join(p.states)
     _need(p.backlash_width >= 0, src, "plant.backlash_width", "must be >= 0 (rad)")
     _need(p.dphi_amplitude >= 0, src, "plant.dphi_amplitude", "must be >= 0 (rad)")
     _need(p.dphi_hold > 0, src, "plant.dphi_hold", "must be > 0 (s)")
-    _need(len(p.uncertainty_rows) == nx, src, "plant.uncertainty_rows", f"expected {nx} row multipliers")
+    _need(len(p.uncertainty_rows) in (0, nx), src, "plant.uncertainty_rows", f"expected {nx} row multipliers or []")
+    _validate_drive(p, src)
     for key in ("motor_friction", "load_friction"):
         _need(len(getattr(p, key)) == 3, src, f"plant.{key}", "expected [s1, s2, s3]")
     _need(p.static_ratio >= 1, src, "plant.static_ratio", "must be >= 1 (f_s >= f_c)")
     _need(p.v_stick > 0, src, "plant.v_stick", "must be > 0 (rad/s)")
     _need(p.u_max >= 0, src, "plant.u_max", "must be >= 0 (V); 0 means no limit")
-    _need(len(n.C) == nx, src, "nominal.C", f"expected {nx} entries")
+    _need(p.i_max >= 0, src, "plant.i_max", "must be >= 0 (A); 0 means no limit")
+    if n.method == "mu" or c.kind == "smc":  # the row C of mu = C x, also the SMC surface
+        _need(len(n.C) == nx, src, "nominal.C", f"expected {nx} entries")
     _need(n.k > 0, src, "nominal.k", "must be > 0 (1/s) for a stable mu = C x")
     if n.method == "place":
         _need(len(n.poles) == nx, src, "nominal.poles", f"place needs {nx} poles (real parts)")
         _need(len(n.poles_im) in (0, nx), src, "nominal.poles_im", f"expected {nx} imaginary parts or none")
     if n.method == "lqr":
-        _need(len(n.Q) == nx and min(n.Q) >= 0, src, "nominal.Q", f"expected {nx} non-negative diagonal weights")
+        _need(
+            len(n.Q) in (0, nx) and min(n.Q, default=0) >= 0,
+            src,
+            "nominal.Q",
+            f"expected {nx} non-negative diagonal weights (or [] for the identity)",
+        )
         _need(n.R > 0, src, "nominal.R", "must be > 0")
     _need(c.sigma > 0, src, "controller.sigma", "must be > 0, (19) needs b(x) >= sigma > 0")
     if c.switching in ("sat", "tanh"):
@@ -255,7 +262,7 @@ def validate(d: Design) -> None:
         rng = getattr(m, key)
         _need(len(rng) == 2, src, f"montecarlo.{key}", "expected [min, max]")
         _need(rng[0] <= rng[1], src, f"montecarlo.{key}", f"min {rng[0]:g} > max {rng[1]:g}; swap them")
-    _need(len(m.x0_spread) == nx, src, "montecarlo.x0_spread", f"expected {nx} half-widths")
+    _need(len(m.x0_spread) in (0, nx), src, "montecarlo.x0_spread", f"expected {nx} half-widths or []")
     _need(
         len(m.row_scale) in (0, 2 * nx),
         src,
@@ -265,6 +272,37 @@ def validate(d: Design) -> None:
     for i in range(0, len(m.row_scale), 2):
         lo, hi = m.row_scale[i], m.row_scale[i + 1]
         _need(lo <= hi, src, "montecarlo.row_scale", f"row {i // 2 + 1}: min {lo:g} > max {hi:g}; swap them")
+
+
+def _validate_drive(p: PlantSpec, src: str) -> None:
+    """The drive data: physical signs, the catalog curve's shape, and no data the coefficient set would ignore."""
+    for key, unit in (
+        ("resistance", "ohm"),
+        ("k_m", "N*m/A"),
+        ("k_b", "V*s/rad"),
+        ("j_m", "kg*m^2"),
+        ("j_l", "kg*m^2"),
+    ):
+        _need(getattr(p, key) > 0, src, f"plant.{key}", f"must be > 0 ({unit})")
+    _need(p.ratio > 0, src, "plant.ratio", "must be > 0 (the gear ratio r)")
+    _need(p.inductance >= 0, src, "plant.inductance", "must be >= 0 (H); 0 neglects it")
+    _need(len(p.k_s) == 3 and min(p.k_s) > 0, src, "plant.k_s", "expected 3 positive slopes [K1, K2, K3] (N*m/rad)")
+    _need(
+        len(p.t_break) == 2 and 0 < p.t_break[0] < p.t_break[1],
+        src,
+        "plant.t_break",
+        "expected [T1, T2] with 0 < T1 < T2 (N*m)",
+    )
+    if p.coefficients == "paper":
+        default = PlantSpec()
+        given = [k for k in DRIVE_DATA if getattr(p, k) != getattr(default, k)]
+        _need(
+            not given,
+            src,
+            f"plant.{given[0]}" if given else "plant",
+            "coefficients = 'paper' uses the printed (51) and ignores drive data; set plant.coefficients = "
+            "'physical' (or 'consistent') to compute (13)-(14) from it",
+        )
 
 
 def _is_multiple(a: float, b: float) -> bool:

@@ -79,7 +79,10 @@ def verify(design: Design) -> VerifyReport:
     p = design.plant
     notes = []
     if p.u_max > 0:
-        notes.append("plant.u_max > 0: the voltage limit is not an uncertainty of the form (15); it is not covered")
+        notes.append(
+            "plant.u_max > 0: the limit is not an uncertainty of the form (15); condition (U) gives the region "
+            "where the command stays within it, so that the analysis applies"
+        )
     rep = verify_loop(
         cl.plant,
         cl.controller,

@@ -21,6 +21,7 @@ from hgdctl.control.laws import Law, LawContext, LawTerms
 from hgdctl.control.nominal import NominalDesign
 from hgdctl.core.errors import DesignError
 from hgdctl.core.symbolic import ParamSet
+from hgdctl.model.amplifier import Amplifier
 
 __all__ = ["Controller", "LawTerms", "zoh"]
 
@@ -49,10 +50,23 @@ class Controller:
         Sampling period (s) of `step`; 0 disables the sampled-data law.
     source : str
         Where the settings came from, for error messages.
+    amplifier : Amplifier, optional
+        The drive's amplifier: the controller clamps its output to its limits, as firmware clamps
+        the PWM duty (its limits become runtime parameters of the controller).
+    anti_windup : bool
+        With a limit, advance the surface integral with the voltage actually applied.
     """
 
     def __init__(
-        self, law: Law, nominal: NominalDesign, A: np.ndarray, B: np.ndarray, ts: float = 0.0, source: str = "<design>"
+        self,
+        law: Law,
+        nominal: NominalDesign,
+        A: np.ndarray,
+        B: np.ndarray,
+        ts: float = 0.0,
+        source: str = "<design>",
+        amplifier: Amplifier | None = None,
+        anti_windup: bool = True,
     ) -> None:
         A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
         B = B.reshape(A.shape[0], -1)
@@ -79,18 +93,40 @@ class Controller:
         self.x = ca.SX.sym("x", self.n)
         self.z = ca.SX.sym("z")
         self.x0 = ca.SX.sym("x0", self.n)
+        self.amplifier = amplifier if amplifier is not None and amplifier.limited else None
+        clamp = None
+        if self.amplifier is not None:
+            amp, syms, x = self.amplifier, self.amplifier.declare(ps), self.x
+
+            def clamp(u: ca.SX) -> ca.SX:
+                return amp.clamp(u, x, syms)
+
         ctx = LawContext(
-            x=self.x, z=self.z, x0=self.x0, u0=-ca.dot(K, self.x), model=model, A=A, B=B, params=ps, source=source
+            x=self.x,
+            z=self.z,
+            x0=self.x0,
+            u0=-ca.dot(K, self.x),
+            model=model,
+            A=A,
+            B=B,
+            params=ps,
+            source=source,
+            clamp=clamp,
+            anti_windup=anti_windup,
         )
         self.terms: LawTerms = law.build(ctx)
 
     # -- CasADi functions, parameters as the last input -------------------------------
     @cached_property
     def law_function(self) -> ca.Function:
-        """``law(x, z, p) -> (u, u0, u1, s)``: the continuous-time law."""
+        """``law(x, z, p) -> (u, u0, u1, s, u_cmd)``: the continuous-time law (u clamped, u_cmd the command)."""
         t = self.terms
         return ca.Function(
-            "law", [self.x, self.z, self.params.sym], [t.u, t.u0, t.u1, t.s], ["x", "z", "p"], ["u", "u0", "u1", "s"]
+            "law",
+            [self.x, self.z, self.params.sym],
+            [t.u, t.u0, t.u1, t.s, t.u_cmd],
+            ["x", "z", "p"],
+            ["u", "u0", "u1", "s", "u_cmd"],
         )
 
     @cached_property
@@ -102,14 +138,14 @@ class Controller:
 
     @cached_property
     def step_function(self) -> ca.Function:
-        """``step(x, z, p) -> (u, z_next, s, u0, u1)``: one sample of the sampled-data law."""
+        """``step(x, z, p) -> (u, z_next, s, u0, u1, u_cmd)``: one sample of the sampled-data law."""
         t = self.terms
         return ca.Function(
             "step",
             [self.x, self.z, self.params.sym],
-            [t.u, t.z_next, t.s, t.u0, t.u1],
+            [t.u, t.z_next, t.s, t.u0, t.u1, t.u_cmd],
             ["x", "z", "p"],
-            ["u", "z_next", "s", "u0", "u1"],
+            ["u", "z_next", "s", "u0", "u1", "u_cmd"],
         )
 
     @cached_property

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -36,7 +37,7 @@ class LawTerms:
     """A law's expressions in the symbols x, z (and the parameters)."""
 
     u: ca.SX
-    """The command u = u0 + u1 (V)."""
+    """The controller's output: the command u0 + u1 clamped to the amplifier's limits, if any (V)."""
     u0: ca.SX
     """Its linear part (the nominal law, or for SMC its equivalent-control part)."""
     u1: ca.SX
@@ -51,6 +52,8 @@ class LawTerms:
     """z(0) in the initial state x0 (so that s(0) = 0 where the surface has an integral)."""
     b: ca.SX
     """b(x) of (19) for QISMC; 1 otherwise."""
+    u_cmd: ca.SX
+    """The law's command u0 + u1 before the clamp (V); `u` when there is no limit."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,23 @@ class LawContext:
     """The controller's parameter set: a law adds its gains here."""
     source: str = "<design>"
     """Where the settings came from, for error messages."""
+    clamp: Callable[[ca.SX], ca.SX] | None = None
+    """The amplifier's clamp of a command at x (None: no limit)."""
+    anti_windup: bool = True
+    """With a clamp: advance the surface integral with the applied voltage (True) or the command (False)."""
+
+    def applied(self, u0: ca.SX, u1: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """Return (u, u_cmd, u_int, u1_int): the output, the command, and the u and u1 the integral uses.
+
+        With anti-windup the integral sees the voltage actually applied and the sliding part that was
+        actually applied, u_app - u0; otherwise the command and u1 as the law computed them.
+        """
+        u_cmd = u0 + u1
+        if self.clamp is None:
+            return u_cmd, u_cmd, u_cmd, u1
+        u = self.clamp(u_cmd)
+        # u1 + (u - u_cmd) is the applied sliding part u - u0, and exactly u1 while nothing is clamped.
+        return (u, u_cmd, u, u1 + (u - u_cmd)) if self.anti_windup else (u, u_cmd, u_cmd, u1)
 
 
 class Law(ABC):
@@ -96,9 +116,10 @@ class Law(ABC):
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in self.structural}
 
 
-def _zero_integral(ctx: LawContext, u: ca.SX, u0: ca.SX, u1: ca.SX, s: ca.SX) -> LawTerms:
+def _zero_integral(ctx: LawContext, u0: ca.SX, u1: ca.SX, s: ca.SX) -> LawTerms:
     zero, one = ca.SX(0), ca.SX(1)
-    return LawTerms(u=u, u0=u0, u1=u1, s=s, zdot=zero, z_next=ctx.z, z0=zero, b=one)
+    u, u_cmd, _, _ = ctx.applied(u0, u1)
+    return LawTerms(u=u, u0=u0, u1=u1, s=s, zdot=zero, z_next=ctx.z, z0=zero, b=one, u_cmd=u_cmd)
 
 
 @dataclass(frozen=True)
@@ -108,7 +129,7 @@ class NoLaw(Law):
     kind: ClassVar[str] = "none"
 
     def build(self, ctx: LawContext) -> LawTerms:
-        return _zero_integral(ctx, ctx.u0, ctx.u0, ca.SX(0), ca.SX(0))
+        return _zero_integral(ctx, ctx.u0, ca.SX(0), ca.SX(0))
 
 
 @dataclass(frozen=True)
@@ -140,7 +161,7 @@ class Smc(Law):
         s = S.smc_surface(x, C)
         u0 = (-ca.dot(C, m.A @ x) - k * s) / cb
         u1 = -eta * switching(s, self.switching, eps) / cb
-        return _zero_integral(ctx, u0 + u1, u0, u1, s)
+        return _zero_integral(ctx, u0, u1, s)
 
 
 @dataclass(frozen=True)
@@ -162,16 +183,17 @@ class Ismc(Law):
         rho, eps = ps.add("ismc_rho", self.ismc_rho), ps.add("epsilon", self.epsilon)
         s = S.ismc_surface(x, z, G)
         u1 = -rho * switching(s, self.switching, eps) / ca.dot(G, m.B)
-        u = ctx.u0 + u1
+        u, u_cmd, u_int, u1_int = ctx.applied(ctx.u0, u1)
         return LawTerms(
             u=u,
             u0=ctx.u0,
             u1=u1,
             s=s,
             zdot=S.ismc_zdot(x, ctx.u0, G, m),
-            z_next=S.ismc_znext(x, z, u, ctx.u0, u1, G, m, self.integration),
+            z_next=S.ismc_znext(x, z, u_int, ctx.u0, u1_int, G, m, self.integration),
             z0=S.ismc_z0(ctx.x0, G),
             b=ca.SX(1),
+            u_cmd=u_cmd,
         )
 
 
@@ -202,14 +224,15 @@ class Qismc(Law):
         n = norm(x)
         phi = switching(s, self.switching, eps)
         u1 = -((g["lambda0"] + g["lambda1"] * n) * s + (g["eta0"] + g["eta1"] * n) * phi) / b
-        u = ctx.u0 + u1
+        u, u_cmd, u_int, u1_int = ctx.applied(ctx.u0, u1)
         return LawTerms(
             u=u,
             u0=ctx.u0,
             u1=u1,
             s=s,
-            zdot=S.qismc_zdot(x, u, b, u1, m),
-            z_next=S.qismc_znext(x, z, u, b, u1, m, self.integration),
+            zdot=S.qismc_zdot(x, u_int, b, u1_int, m),
+            z_next=S.qismc_znext(x, z, u_int, b, u1_int, m, self.integration),
             z0=S.qismc_z0(ctx.x0),
             b=b,
+            u_cmd=u_cmd,
         )

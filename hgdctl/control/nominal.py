@@ -64,7 +64,8 @@ def _place(spec: NominalSpec, A: np.ndarray, B: np.ndarray, source: str) -> np.n
 
 
 def _lqr(spec: NominalSpec, A: np.ndarray, B: np.ndarray, source: str) -> np.ndarray:
-    K, _, _ = control.lqr(A, B, np.diag(spec.Q), spec.R * np.eye(B.shape[1]))
+    Q = np.diag(spec.Q) if spec.Q else np.eye(A.shape[0])
+    K, _, _ = control.lqr(A, B, Q, spec.R * np.eye(B.shape[1]))
     return np.atleast_2d(K)
 
 

@@ -20,8 +20,8 @@ class NominalSpec:
     ``poles_im``."""
     poles_im: tuple[float, ...] = ()
     """Imaginary parts matching ``poles`` (empty means all real)."""
-    Q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
-    """Diagonal of the LQR state weight."""
+    Q: tuple[float, ...] = ()
+    """Diagonal of the LQR state weight; empty: the identity."""
     R: float = 1.0
     """LQR input weight (1/V^2)."""
 
@@ -56,5 +56,8 @@ class ControllerSpec:
     """SMC reaching rate k in u = (CB)^-1 (-CAx - k s - eta phi(s)) (1/s)."""
     smc_eta: float = 4.0
     """SMC switching gain eta (units of s per second)."""
+    anti_windup: str = "applied"
+    """With an amplifier limit (``plant.u_max``, ``plant.i_max``): ``applied`` advances the surface integral
+    with the voltage actually applied (so s keeps its meaning under saturation), ``none`` with the command."""
     ismc_rho: float = 4.0
     """ISMC switching gain rho in u1 = -(GB)^-1 rho phi(s) (V)."""

@@ -91,10 +91,6 @@ class PlantModel(ABC):
         jac = ca.Function("jy", [x], [ca.jacobian(self.output(x), x)])
         return np.array(jac(np.zeros(self.n))).reshape(1, -1)
 
-    def saturate(self, u: ca.SX) -> ca.SX:
-        """The input the actuator applies for a command u (default: u itself)."""
-        return u
-
     def function(self) -> ca.Function:
         """Return ``f(x, u, d, p) -> xdot`` as a CasADi Function."""
         return ca.Function(

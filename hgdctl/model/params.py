@@ -5,6 +5,7 @@ Units: SI throughout (ohm, N*m/A, V*s/rad, kg*m^2, N*m/rad, N*m, rad).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -112,20 +113,47 @@ def consistent_coefficients(
     )
 
 
-#: Coefficient sets of (13) by name.
-COEFFICIENT_SETS = {
-    "paper": lambda: Coefficients(**PAPER_COEFFICIENTS),
+def _paper(**_drive_data: float) -> Coefficients:
+    return Coefficients(**PAPER_COEFFICIENTS)
+
+
+#: Coefficient sets of (13) by name: each takes the drive data (r, k_s, j_m, j_l, k_m, k_b, resistance)
+#: as keywords; ``paper`` ignores them (the printed (51)).
+COEFFICIENT_SETS: dict[str, Callable[..., Coefficients]] = {
+    "paper": _paper,
     "physical": physical_coefficients,
     "consistent": consistent_coefficients,
 }
 
 
-def coefficients(name: str) -> Coefficients:
-    """Return a named coefficient set: ``paper``, ``physical`` or ``consistent`` (see `COEFFICIENT_SETS`)."""
+def coefficients(name: str, **drive_data: float) -> Coefficients:
+    """Return a named coefficient set: ``paper``, ``physical`` or ``consistent`` (see `COEFFICIENT_SETS`),
+    of Table 1's drive or of the given drive data."""
     try:
-        return COEFFICIENT_SETS[name]()
+        fn = COEFFICIENT_SETS[name]
     except KeyError:
         raise ValueError(f"unknown coefficient set {name!r}; use one of {', '.join(COEFFICIENT_SETS)}") from None
+    return fn(**drive_data)
+
+
+def matrices_with_current(
+    c: Coefficients, k_m: float, j_m: float, k_b: float, resistance: float, inductance: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return (A, B) of the five-state drive [q_m, dq_m, q_l, dq_l, i] with armature inductance L > 0.
+
+    The motor torque is K_m i and L di/dt = u - R i - K_b dq_m; eliminating i as L -> 0 gives back
+    (13): phi22 = K_m K_b / (J_m R) and phi2u = K_m / (J_m R).
+    """
+    a4, _ = c.matrices()
+    a = np.zeros((5, 5))
+    a[:4, :4] = a4
+    a[1, 1] = 0.0  # the back-EMF damping is now in the current equation
+    a[1, 4] = k_m / j_m
+    a[4, 1] = -k_b / inductance
+    a[4, 4] = -resistance / inductance
+    b = np.zeros((5, 1))
+    b[4, 0] = 1.0 / inductance
+    return a, b
 
 
 def phi2u_discrepancy() -> float:

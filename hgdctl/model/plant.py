@@ -1,7 +1,8 @@
 """The nonlinear harmonic gear drive plant as one CasADi SX expression.
 
-State x = [q_m, dq_m, q_l, dq_l] (rad, rad/s), input u (V), disturbance d = [Delta phi]
-(rad), output the transmission error e = q_m / r - q_l (rad). The dynamics are (13)-(14) with
+State x = [q_m, dq_m, q_l, dq_l] (rad, rad/s), with the armature current i (A) as a fifth
+state when the inductance L > 0; input u (V), disturbance d = [Delta phi] (rad), output the
+transmission error e = q_m / r - q_l (rad). The dynamics are (13)-(14) with
 
 - the linear part A x + B u of the chosen coefficient set (the nominal model);
 - Karnopp friction (8)-(11) on each inertia (`hgdctl.model.friction`) with a
@@ -11,7 +12,10 @@ State x = [q_m, dq_m, q_l, dq_l] (rad, rad/s), input u (V), disturbance d = [Del
   model (`hgdctl.model.backlash`), minus the linear spring already in A (so linear
   stiffness + dead zone gives K_s * Delta e = T_ul);
 - the mismatched uncertainty Delta A x + Delta B u in every row;
-- an optional voltage limit.
+- the amplifier's voltage and current limits (`hgdctl.model.amplifier`).
+
+The coefficients come from the drive data of the `PlantSpec` (Table 1 by default), or are
+the paper's printed (51).
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import numpy as np
 
 from hgdctl.core.symbolic import ParamSet
 from hgdctl.model import params as P
+from hgdctl.model.amplifier import Amplifier
 from hgdctl.model.backlash import backlash_angle, deadzone
 from hgdctl.model.base import PlantModel, PlantTerms
 from hgdctl.model.friction import coulomb_level, karnopp
@@ -54,27 +59,49 @@ class HarmonicDrive(PlantModel):
         Runtime parameters of the symbolic dynamics (``params.values`` are this spec's).
     """
 
-    state_names = ("q_m", "dq_m", "q_l", "dq_l")
-    state_units = ("rad", "rad/s", "rad", "rad/s")
     input_names = ("u",)
     output_name = "e"
     velocity_states = (1, 3)
 
     def __init__(self, spec: PlantSpec) -> None:
         self.spec = spec
-        self.coefficients = P.coefficients(spec.coefficients)
-        self.A, self.B = self.coefficients.matrices()
-        self.r = P.GEAR_RATIO
+        self.state_names = spec.states
+        self.state_units = ("rad", "rad/s", "rad", "rad/s", "A")[: len(spec.states)]
+        data = {
+            "r": spec.ratio,
+            "k_s": spec.k_s[0],
+            "j_m": spec.j_m,
+            "j_l": spec.j_l,
+            "k_m": spec.k_m,
+            "k_b": spec.k_b,
+            "resistance": spec.resistance,
+        }
+        self.coefficients = P.coefficients(spec.coefficients, **data)
+        if spec.inductance > 0:
+            self.A, self.B = P.matrices_with_current(
+                self.coefficients, spec.k_m, spec.j_m, spec.k_b, spec.resistance, spec.inductance
+            )
+        else:
+            self.A, self.B = self.coefficients.matrices()
+        self.r = spec.ratio
+        self.amplifier = Amplifier(
+            u_max=spec.u_max,
+            i_max=spec.i_max,
+            resistance=spec.resistance,
+            k_b=spec.k_b,
+            velocity=1,
+            current=4 if spec.inductance > 0 else None,
+        )
         self.params = ps = ParamSet("plant")
         self._A = ps.add("A", self.A, sparse=True)
         self._B = ps.add("B", self.B, sparse=True)
-        self._j_m = ps.add("J_m", P.J_M)
-        self._j_l = ps.add("J_l", P.J_L)
+        self._j_m = ps.add("J_m", spec.j_m)
+        self._j_l = ps.add("J_l", spec.j_l)
         # Reciprocals: a multiplication costs a fraction of a division in the inner loop.
-        self._inv_j_m = ps.add("inv_J_m", 1.0 / P.J_M)
-        self._inv_j_l = ps.add("inv_J_l", 1.0 / P.J_L)
-        self._k = ps.add("K_s", np.array(P.K_S))
-        self._t_break = ps.add("T_break", np.array(P.T_BREAK))
+        self._inv_j_m = ps.add("inv_J_m", 1.0 / spec.j_m)
+        self._inv_j_l = ps.add("inv_J_l", 1.0 / spec.j_l)
+        self._k = ps.add("K_s", np.array(spec.k_s))
+        self._t_break = ps.add("T_break", np.array(spec.t_break))
         self._fm = ps.add("motor_friction", np.array(spec.motor_friction))
         self._fl = ps.add("load_friction", np.array(spec.load_friction))
         self._friction_scale = ps.add("friction_scale", 1.0 if spec.friction else 0.0)
@@ -83,8 +110,9 @@ class HarmonicDrive(PlantModel):
         self._j = ps.add("backlash_width", spec.backlash_width)
         self._da = ps.add("uncertainty_scale", spec.uncertainty_scale if spec.uncertainty else 0.0)
         self._db = ps.add("uncertainty_b_scale", spec.uncertainty_b_scale if spec.uncertainty else 0.0)
-        self._rows = ps.add("uncertainty_rows", np.array(spec.uncertainty_rows))
-        self._u_max = ps.add("u_max", spec.u_max)
+        n = self.A.shape[0]
+        self._rows = ps.add("uncertainty_rows", np.array(spec.uncertainty_rows or (1.0,) * n))
+        self._amp = self.amplifier.declare(ps)
         # The motor side sees the spring torque reflected through the gear in the
         # consistent variant only; the paper's structure applies it unscaled.
         self.motor_coupling = 1.0 / self.r if spec.coefficients == "consistent" else 1.0
@@ -97,18 +125,18 @@ class HarmonicDrive(PlantModel):
         """Transmission error e = q_m / r - q_l (rad)."""
         return x[0] * (1.0 / self.r) - x[2]
 
-    def saturate(self, u: ca.SX) -> ca.SX:
-        """Voltage applied by the drive: u clipped to +-u_max when u_max > 0."""
-        if self.spec.u_max == 0:
-            return u
-        return ca.fmin(self._u_max, ca.fmax(-self._u_max, u))
+    def saturate(self, u: ca.SX, x: ca.SX | None = None) -> ca.SX:
+        """Voltage the motor receives from the amplifier for a command u at state x (its limits, if any)."""
+        return self.amplifier.clamp(u, self.x if x is None else x, self._amp)
 
     def build(self, x: ca.SX, u: ca.SX, d: ca.SX) -> PlantTerms:
         """Return the plant's right-hand side and its pieces in the parameter symbols."""
         spec = self.spec
         A, B = self._A, self._B
         j_m, j_l, k = self._j_m, self._j_l, self._k
-        ua = self.saturate(u)
+        # The pieces are written in the voltage the motor receives; the amplifier's clamp of the
+        # command is applied to the whole right-hand side at the end (the analysis sees (15) in it).
+        ua = u
 
         theta = self.output(x)
         theta_eff = backlash_angle(theta, d[0], self._j, spec.backlash)
@@ -127,8 +155,12 @@ class HarmonicDrive(PlantModel):
         f_cl = self._friction_scale * coulomb_level(self._fl, x[2])
         fric_m = karnopp(x[1], j_m * acc_m, f_cm, self._static_ratio, self._v_stick)
         fric_l = karnopp(x[3], j_l * acc_l, f_cl, self._static_ratio, self._v_stick)
-        torques = ca.vertcat(0, (fric_m - self.motor_coupling * t_nl) * ijm, 0, (t_nl + fric_l) * ijl)
+        torques = ca.vertcat(
+            0, (fric_m - self.motor_coupling * t_nl) * ijm, 0, (t_nl + fric_l) * ijl, ca.SX.zeros(self.A.shape[0] - 4)
+        )
         xdot = nominal + delta_a + delta_b @ ua + torques
+        if self.amplifier.limited:
+            xdot = ca.substitute(xdot, u, self.saturate(u, x))
         return PlantTerms(nominal=nominal, delta_a=delta_a, delta_b=delta_b, torques=torques, xdot=xdot)
 
     def disturbance_sequence(self, n: int, period: float) -> np.ndarray:

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from hgdctl.model import params as P
 from hgdctl.model.params import LOAD_FRICTION, STATIC_RATIO
+
+#: The drive-data keys: with ``coefficients = "paper"`` they must keep Table 1's values.
+DRIVE_DATA = ("resistance", "k_m", "k_b", "j_m", "j_l", "ratio", "k_s", "t_break", "inductance")
 
 
 @dataclass(frozen=True)
@@ -12,8 +16,26 @@ class PlantSpec:
     """The nonlinear harmonic gear drive plant."""
 
     coefficients: str = "paper"
-    """Coefficient set of (13): ``paper`` (printed in (51)), ``physical`` (Table 1) or
-    ``consistent`` (energy-consistent two-mass variant)."""
+    """Coefficient set of (13): ``paper`` (printed in (51)), ``physical`` ((14) computed from the drive
+    data below) or ``consistent`` (energy-consistent two-mass variant of the same data)."""
+    resistance: float = P.R_ARMATURE
+    """Armature resistance R (ohm); Table 1: 5.6."""
+    k_m: float = P.K_M
+    """Motor torque constant K_m (N*m/A); Table 1: 0.517."""
+    k_b: float = P.K_B
+    """Back-EMF constant K_b (V*s/rad); Table 1: 0.517."""
+    j_m: float = P.J_M
+    """Motor-side inertia J_m (rotor + wave generator, kg*m^2); Table 1: 6.82e-4."""
+    j_l: float = P.J_L
+    """Load-side inertia J_l (flexspline + load, kg*m^2); Table 1: 2.35e-2."""
+    ratio: float = P.GEAR_RATIO
+    """Gear ratio r; Table 1: 80."""
+    k_s: tuple[float, ...] = P.K_S
+    """Torsional stiffness slopes K1, K2, K3 of the catalog curve (N*m/rad); Table 1: 5.4e5, 8.8e5, 9.8e5."""
+    t_break: tuple[float, ...] = P.T_BREAK
+    """Break torques T1, T2 of the catalog curve (N*m); Table 1: 235, 843."""
+    inductance: float = 0.0
+    """Armature inductance L (H); 0 neglects it (the paper). L > 0 adds the current i (A) as a fifth state."""
     stiffness: str = "linear"
     """``linear`` (T_s = K_s theta, K_s = 5.4e5 N*m/rad) or ``piecewise`` (catalog curve)."""
     backlash: str = "deadzone"
@@ -43,7 +65,15 @@ class PlantSpec:
     """Delta A = uncertainty_scale * A."""
     uncertainty_b_scale: float = 0.05
     """Delta B = uncertainty_b_scale * B (0.05 * 148.188 = 7.4094, as printed in (51))."""
-    uncertainty_rows: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
-    """Per-row multipliers r_i of Delta A: row i of Delta A is uncertainty_scale * r_i * A_i."""
+    uncertainty_rows: tuple[float, ...] = ()
+    """Per-row multipliers r_i of Delta A: row i of Delta A is uncertainty_scale * r_i * A_i; empty: all 1."""
     u_max: float = 0.0
-    """Voltage limit |u| <= u_max (V); 0 means no limit (the paper)."""
+    """Amplifier voltage limit |u| <= u_max (V); 0 means no limit (the paper)."""
+    i_max: float = 0.0
+    """Amplifier armature-current limit |i| <= i_max (A); 0 means no limit. With L = 0 it is the voltage band
+    |u - K_b dq_m| <= R i_max."""
+
+    @property
+    def states(self) -> tuple[str, ...]:
+        """Names of the states of the drive this spec describes (four, five with the armature current)."""
+        return ("q_m", "dq_m", "q_l", "dq_l", "i") if self.inductance > 0 else ("q_m", "dq_m", "q_l", "dq_l")

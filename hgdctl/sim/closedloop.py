@@ -65,8 +65,8 @@ __all__ = [
 
 #: A run whose |state| exceeds this is reported as diverged (rad, rad/s).
 DIVERGENCE_BOUND = 1e9
-#: Outputs of a sampled controller per sample, as the driver passes them: u, z, s, u0, u1.
-CTRL_OUTPUTS = 5
+#: Law outputs logged per sample by the driver: u (applied), s, u0, u1, u_cmd.
+LAW_LOGS = 5
 
 
 class CoarseStepWarning(UserWarning):
@@ -344,13 +344,15 @@ class ClosedLoop:
             )
         return result
 
-    def _result(self, W: np.ndarray, L: np.ndarray, h: float, status: str, fine: np.ndarray | None = None) -> SimResult:
-        """A result from logged loop states W (N x (n + 3)) and law logs L (N x 4)."""
+    def _result(self, W: np.ndarray, L: np.ndarray, h: float, status: str) -> SimResult:
+        """A result from logged loop states W (N x (n + 3)) and law logs L (N x 5)."""
         e = np.array(self._output.map(W.shape[0])(W[:, : self.n].T)).ravel()
-        u, s, u0, u1 = L.T
-        return SimResult.from_logs(
+        u, s, u0, u1, u_cmd = L.T
+        amp = getattr(self.plant, "amplifier", None)
+        result = SimResult.from_logs(
             W.T, (u, s, u0, u1), e, h, self.simulation.ts, self.simulation.log_period, status, 0.0, self.name
         )
+        return dataclasses.replace(result, u_cmd=u_cmd, u_max=float(amp.u_max) if amp is not None else 0.0)
 
     def _run(
         self, p: np.ndarray, x0: np.ndarray, d: np.ndarray, h: float, n_log: int, m: int, n_sub: int, dense: bool
@@ -363,7 +365,7 @@ class ClosedLoop:
         nl, ns = n_log * k, n_sub // k
         w0 = np.ascontiguousarray(np.r_[x0, self.z0(x0, p), 0.0, 0.0])
         W = np.zeros((nl + 1, self.n + 3))
-        L = np.zeros((nl + 1, 4))  # u, s, u0, u1 at the log instants
+        L = np.zeros((nl + 1, LAW_LOGS))  # u, s, u0, u1, u_cmd at the log instants
         lib = self.library()
         if sim.ts > 0:
             rc = ctypes.c_int(0)
@@ -400,7 +402,7 @@ class ClosedLoop:
         d = self._disturbance(None, n_log)
         w0 = np.ascontiguousarray(np.r_[x0, z0, 0.0, 0.0])
         W = np.zeros((n_log + 1, self.n + 3))
-        L = np.zeros((n_log + 1, 4))
+        L = np.zeros((n_log + 1, LAW_LOGS))
         rc = ctypes.c_int(0)
         code = self.library().hgd_run_sampled(
             _ptr(w0), _ptr(p), _ptr(d), n_log, m, n_sub, h, _ptr(W), _ptr(L), ctrl, ctx, ctypes.byref(rc)

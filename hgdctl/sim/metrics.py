@@ -9,6 +9,8 @@ these metrics are written for e -> 0:
 - settling ("stable") time: the last time |e| leaves the band 2 % * |e(0)| (s);
 - sum u^2, sum e^2, max |u|: over the logged samples at the logging period;
 - int u^2 dt, int e^2 dt: integrated alongside the state (independent of logging);
+- max |u| is the voltage applied (after the amplifier's clamp), max |u_cmd| the law's command
+  before it, and the saturated fraction the share of logged samples at which they differ;
 - deterioration (Table 4): (uncertain - nominal) / nominal in %.
 """
 
@@ -22,6 +24,8 @@ import numpy as np
 SETTLING_BAND = 0.02
 #: Fraction of the horizon averaged for the steady-state error.
 STEADY_FRACTION = 0.10
+#: A sample counts as saturated when the applied u differs from the command by more than this, relative.
+SATURATED_RTOL = 1e-12
 
 KEYS = (
     "steady_state_error",
@@ -32,6 +36,8 @@ KEYS = (
     "max_abs_u",
     "int_u2",
     "int_e2",
+    "max_abs_u_cmd",
+    "saturated_fraction",
 )
 UNITS = {
     "steady_state_error": "rad",
@@ -42,6 +48,8 @@ UNITS = {
     "max_abs_u": "V",
     "int_u2": "V^2 s",
     "int_e2": "rad^2 s",
+    "max_abs_u_cmd": "V",
+    "saturated_fraction": "1",
 }
 LABELS = {
     "steady_state_error": "ss err",
@@ -52,6 +60,8 @@ LABELS = {
     "max_abs_u": "max|u|",
     "int_u2": "∫u²dt",
     "int_e2": "∫e²dt",
+    "max_abs_u_cmd": "max|u_cmd|",
+    "saturated_fraction": "saturated",
 }
 
 
@@ -61,7 +71,8 @@ def conventions(log_period: float | None = None) -> str:
     return (
         f"ss err = mean|e| over the last {STEADY_FRACTION:.0%} of the horizon; overshoot = largest excursion of e "
         f"past 0 opposite to e(0); stable time = last exit from |e| <= {SETTLING_BAND:.0%}·|e(0)|; "
-        f"Σ and max over logged samples{logging}; ∫ from quadrature states"
+        f"Σ and max over logged samples{logging}; ∫ from quadrature states; max|u| = applied voltage, "
+        "max|u_cmd| = the law's command before the amplifier's clamp, saturated = share of samples clamped"
     )
 
 
@@ -85,6 +96,10 @@ class Metrics:
     """Integral of u^2 dt (V^2 s)."""
     int_e2: float
     """Integral of e^2 dt (rad^2 s)."""
+    max_abs_u_cmd: float = 0.0
+    """Largest |u_cmd| of the law's command before the amplifier's clamp, over the logged samples (V)."""
+    saturated_fraction: float = 0.0
+    """Share of the logged samples at which the amplifier clamped the command (0 to 1)."""
     log_period: float = 0.0
     """Logging period behind the sums (s)."""
 
@@ -100,6 +115,7 @@ def regulation_metrics(
     int_u2: float | None = None,
     int_e2: float | None = None,
     log_period: float | None = None,
+    u_cmd: np.ndarray | None = None,
 ) -> Metrics:
     """Score a regulation-to-zero run from sampled e(t) and u(t).
 
@@ -111,8 +127,11 @@ def regulation_metrics(
         Exact integrals if known; otherwise the trapezoidal rule on the samples.
     log_period : float, optional
         Sampling period (s); default the spacing of ``time``.
+    u_cmd : ndarray, optional
+        The command before the amplifier's clamp (default ``u``: no limit).
     """
     time, e, u = (np.asarray(a, dtype=float) for a in (time, e, u))
+    cmd = u if u_cmd is None else np.asarray(u_cmd, dtype=float)
     if not (time.shape == e.shape == u.shape) or time.size < 2:
         raise ValueError("time, e and u must be equal-length arrays of at least 2 samples")
     horizon = time[-1] - time[0]
@@ -138,13 +157,21 @@ def regulation_metrics(
         int_u2=float(np.trapezoid(u**2, time)) if int_u2 is None else float(int_u2),
         int_e2=float(np.trapezoid(e**2, time)) if int_e2 is None else float(int_e2),
         log_period=float(log_period if log_period else time[1] - time[0]),
+        max_abs_u_cmd=float(np.max(np.abs(cmd))),
+        saturated_fraction=float(np.mean(np.abs(cmd - u) > SATURATED_RTOL * (1.0 + np.abs(cmd)))),
     )
 
 
 def metrics(result) -> Metrics:  # noqa: ANN001 - SimResult, imported lazily to keep this module standalone
     """Return the regulation `Metrics` of a `SimResult`."""
     return regulation_metrics(
-        result.time, result.e, result.u, int_u2=result.int_u2, int_e2=result.int_e2, log_period=result.log_period
+        result.time,
+        result.e,
+        result.u,
+        int_u2=result.int_u2,
+        int_e2=result.int_e2,
+        log_period=result.log_period,
+        u_cmd=result.u_cmd,
     )
 
 

@@ -18,7 +18,10 @@ class SimResult:
     states : ndarray
         The plant state x, shape (n, N) (for the drive [q_m, dq_m, q_l, dq_l], rad, rad/s).
     u, u0, u1 : ndarray
-        Control input and its nominal and sliding parts (V), shape (N,).
+        Control input the plant received (the controller's output, clamped to the amplifier's limits)
+        and the law's nominal and sliding parts (V), shape (N,).
+    u_cmd : ndarray
+        The law's command u0 + u1 before the clamp (V); equal to ``u`` without limits.
     e : ndarray
         The regulated output y(x) of the plant (for the drive the transmission error
         q_m / r - q_l, rad), shape (N,).
@@ -40,6 +43,8 @@ class SimResult:
     rho_h : float
         Largest |lambda| dt of the closed-loop Jacobian over the checked states (RK4 is
         stable below 2.785); 0 when not checked.
+    u_max : float
+        The amplifier's voltage limit (V), 0 without one (for plots).
     """
 
     time: np.ndarray
@@ -59,6 +64,12 @@ class SimResult:
     rho_h: float = 0.0
     name: str = ""
     meta: dict = field(default_factory=dict)
+    u_cmd: np.ndarray | None = None
+    u_max: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.u_cmd is None:
+            object.__setattr__(self, "u_cmd", self.u)
 
     @classmethod
     def from_logs(
