@@ -1,0 +1,721 @@
+"""[5] Compiled adaptive Runge-Kutta integration with dense output and true peaks, one C call per run.
+
+An embedded explicit pair (`tableaus`: Dormand-Prince 5(4), Tsitouras 5(4), Bogacki-Shampine
+3(2)) with Hairer's PI step-size control runs in C on CasADi-generated code of the model:
+
+- `AdaptiveLoop`: a continuous loop w' = rhs(w, p) with outputs y(w, p) (e.g. u, s, e);
+- `SampledLoop`: a sampled-data loop, a discrete controller ctrl(x, z, pc) -> (u, z_next, ...)
+  once per period Ts and the plant x' = rhs(x, u, p) integrated adaptively in between with u
+  held, the integrator restarted at every sample (the held input jumps).
+
+One run is one C call: the state is logged at n_log + 1 equally spaced instants by dense
+output (steps are never shortened to hit a log instant), a piecewise-constant disturbance
+(one value per log interval, the last entries of p) restarts the integrator only where it
+changes, and the outputs' **true peaks** (max and min) are taken over every accepted step's
+end and `PEAK_POINTS` equally spaced interior points of its dense output, independent of the
+log period. Sizes are read from the CasADi Functions. A run that stops early (non-finite
+value, step-size underflow, max_steps) says so in `status` and is never ``ok``.
+
+The rhs is autonomous in w (no time input): a time-varying term needs t as a state (t' = 1).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from string import Template
+
+import casadi as ca
+import numpy as np
+
+from hgdctl.core.cbuild import build_library, generate
+from hgdctl.core.errors import HgdctlError
+from hgdctl.sim.tableaus import TABLEAUS, Tableau
+
+#: Default method, measured on the paper's QISMC loop (fewest rhs evaluations at matched accuracy).
+DEFAULT_METHOD = "tsit5"
+#: Relative tolerance by default.
+DEFAULT_RTOL = 1e-6
+#: Absolute tolerance by default (units of each state; pass an array for one per state).
+DEFAULT_ATOL = 1e-9
+#: Attempted steps (accepted + rejected) allowed per run by default.
+DEFAULT_MAX_STEPS = 1_000_000
+#: Output evaluations strictly inside every accepted step for the true peaks (at theta = i / 5).
+PEAK_POINTS = 4
+#: A step counts as stability-limited when its estimated h |lambda| exceeds this fraction of the
+#: method's stability limit on the negative real axis.
+STIFF_FRACTION = 0.9
+#: Smallest rtol accepted: 100 machine epsilons (double precision cannot deliver less).
+RTOL_MIN = 100 * float(np.finfo(float).eps)
+#: Hairer's PI controller: beta = PI_BETA_K / k with k = error_order + 1 (0.04 for a 5(4) pair, as DOPRI5).
+PI_BETA_K = 0.2
+
+#: C return codes -> `AdaptiveResult.status`.
+STATUS = {0: "ok", 1: "non-finite", 2: "step-underflow", 3: "max-steps"}
+_STATUS_TEXT = {
+    "ok": "finished",
+    "non-finite": "a state or output became NaN or Inf",
+    "step-underflow": "the step size fell below 10 machine epsilons of t",
+    "max-steps": "max_steps attempted steps reached before the end",
+}
+# Slots of the C stats array (rk_common.c.in).
+_ST = ("accepted", "rejected", "rhs", "out", "hmin", "hmax", "stiff", "restarts", "t_end", "logged", "hmin_all", "ctrl")
+
+_TEMPLATES = Path(__file__).parent / "templates"
+_DBL = ctypes.POINTER(ctypes.c_double)
+
+
+class IntegratorError(HgdctlError):
+    """A bad argument to the adaptive integrator (tolerance, step, method, sizes)."""
+
+
+@dataclass(frozen=True)
+class StepStats:
+    """What the integrator did in one run."""
+
+    accepted: int
+    """Accepted steps."""
+    rejected: int
+    """Rejected step attempts (error estimate above tolerance, or a non-finite stage)."""
+    rhs_evaluations: int
+    """Right-hand-side evaluations, including restarts and the initial-step estimate."""
+    output_evaluations: int
+    """Output evaluations (log instants and peak points)."""
+    min_step: float
+    """Smallest accepted step (s), not counting steps shortened to land on a restart or the end."""
+    max_step: float
+    """Largest accepted step (s)."""
+    stiff_steps: int
+    """Accepted steps whose estimated h |lambda| exceeds STIFF_FRACTION of the stability limit."""
+    restarts: int
+    """Restarts (first stage recomputed): disturbance changes, or samples of a sampled-data loop."""
+    controller_evaluations: int
+    """Controller samples evaluated (sampled-data loop; 0 for a continuous one)."""
+    t_end: float
+    """Time reached (s): the horizon when the run is ok."""
+
+    @property
+    def rejected_fraction(self) -> float:
+        """Rejected / attempted steps."""
+        total = self.accepted + self.rejected
+        return self.rejected / total if total else 0.0
+
+    @property
+    def stiff_fraction(self) -> float:
+        """Stability-limited / accepted steps."""
+        return self.stiff_steps / self.accepted if self.accepted else 0.0
+
+
+@dataclass(frozen=True)
+class Peaks:
+    """True extrema of the outputs over a run (units of each output; times in s)."""
+
+    names: tuple[str, ...]
+    """Output names, one per column."""
+    maximum: np.ndarray
+    """Largest value of each output, shape (ny,)."""
+    minimum: np.ndarray
+    """Smallest value of each output, shape (ny,)."""
+    t_max: np.ndarray
+    """Time of the maximum (s), shape (ny,)."""
+    t_min: np.ndarray
+    """Time of the minimum (s), shape (ny,)."""
+    points_per_step: int
+    """Interior dense-output points per accepted step (besides its end); 0 for sampled controller outputs."""
+
+    def max_abs(self, name: str) -> float:
+        """max |output| over the run."""
+        i = self.names.index(name)
+        return float(max(abs(self.maximum[i]), abs(self.minimum[i])))
+
+    def max(self, name: str) -> float:
+        """Largest value of one output."""
+        return float(self.maximum[self.names.index(name)])
+
+    def min(self, name: str) -> float:
+        """Smallest value of one output."""
+        return float(self.minimum[self.names.index(name)])
+
+
+@dataclass(frozen=True)
+class AdaptiveResult:
+    """One adaptive run: logs at the log instants, true peaks, step statistics.
+
+    Rows after `n_logged` are NaN when the run stopped early (`ok` is False).
+    """
+
+    time: np.ndarray
+    """Log instants k log_period (s), shape (n_log + 1,)."""
+    states: np.ndarray
+    """State at the log instants (units of the model), shape (n_log + 1, nw)."""
+    outputs: np.ndarray
+    """Outputs at the log instants, shape (n_log + 1, ny); names in `peaks.names`."""
+    peaks: Peaks
+    """True extrema of the outputs."""
+    stats: StepStats
+    """Steps, rejections, evaluations."""
+    status: str
+    """``ok``, ``non-finite``, ``step-underflow`` or ``max-steps``."""
+    method: str
+    """Tableau name."""
+    rtol: float
+    """Relative tolerance used."""
+    atol: np.ndarray
+    """Absolute tolerance per state used."""
+    n_logged: int
+    """Valid rows of `states` and `outputs`."""
+
+    @property
+    def ok(self) -> bool:
+        """True when the run reached the end with every value finite."""
+        return self.status == "ok"
+
+    @property
+    def message(self) -> str:
+        """One line saying how the run ended."""
+        return f"{self.status}: {_STATUS_TEXT[self.status]} (t = {self.stats.t_end:.6g} s)"
+
+    def output(self, name: str) -> np.ndarray:
+        """One output at the log instants."""
+        return self.outputs[:, self.peaks.names.index(name)]
+
+
+@dataclass(frozen=True)
+class SampledResult(AdaptiveResult):
+    """One adaptive sampled-data run: `AdaptiveResult` plus the controller's samples."""
+
+    controller_state: np.ndarray
+    """Controller state z at the log instants (before that sample's update), shape (n_log + 1, nz)."""
+    controller_outputs: np.ndarray
+    """Every controller output at the log instants, flattened, shape (n_log + 1, nco); names in `controller_peaks`."""
+    controller_peaks: Peaks
+    """Extrema of the controller outputs over every sample."""
+    ts: float
+    """Controller period (s)."""
+
+    def controller_output(self, name: str) -> np.ndarray:
+        """One controller output at the log instants."""
+        return self.controller_outputs[:, self.controller_peaks.names.index(name)]
+
+
+# -- argument checks ---------------------------------------------------------------------------
+def check_method(method: str) -> Tableau:
+    """Return the tableau of a method name, or raise `IntegratorError`."""
+    if method not in TABLEAUS:
+        raise IntegratorError(f"method: unknown {method!r}; use one of {', '.join(sorted(TABLEAUS))}")
+    return TABLEAUS[method]
+
+
+def check_tolerances(rtol: float, atol: float | np.ndarray, nw: int) -> np.ndarray:
+    """Validate rtol in [RTOL_MIN, 1) and atol >= 0 (scalar or one per state); return atol per state."""
+    if not (isinstance(rtol, int | float) and 0.0 < rtol < 1.0):
+        raise IntegratorError(f"rtol: must be in (0, 1), got {rtol!r}; use e.g. rtol=1e-6")
+    if rtol < RTOL_MIN:
+        raise IntegratorError(f"rtol: {rtol:g} is below 100 machine epsilons; use rtol >= {RTOL_MIN:.1e}")
+    a = np.asarray(atol, dtype=float)
+    if a.ndim == 0:
+        a = np.full(nw, float(a))
+    if a.shape != (nw,):
+        raise IntegratorError(f"atol: must be a scalar or {nw} values (one per state), got shape {a.shape}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise IntegratorError(f"atol: must be finite and >= 0 (units of each state), got {atol!r}; use e.g. 1e-9")
+    return np.ascontiguousarray(a)
+
+
+def _check_positive(name: str, value: float | None, allow_inf: bool, hint: str) -> float:
+    if value is None:
+        return 0.0
+    ok = isinstance(value, int | float) and value > 0 and (allow_inf or math.isfinite(value))
+    if not ok:
+        raise IntegratorError(f"{name}: must be > 0 (s){'' if allow_inf else ' and finite'}, got {value!r}; {hint}")
+    return float(value)
+
+
+def _settings(max_step, fixed_step, first_step, max_steps) -> tuple[np.ndarray, int]:
+    hmax = _check_positive("max_step", max_step, True, "use math.inf for no limit")
+    hfix = _check_positive("fixed_step", fixed_step, False, "omit it for adaptive steps")
+    h0 = _check_positive("first_step", first_step, False, "omit it for Hairer's estimate")
+    if not (isinstance(max_steps, int | np.integer) and max_steps >= 1):
+        raise IntegratorError(f"max_steps: must be an integer >= 1, got {max_steps!r}; use e.g. {DEFAULT_MAX_STEPS}")
+    return np.array([0.0, hmax, hfix, h0]), int(max_steps)
+
+
+def _check_timing(n_log: int, log_period: float) -> None:
+    if not (isinstance(n_log, int | np.integer) and n_log >= 1):
+        raise IntegratorError(f"n_log: must be an integer >= 1 (log intervals), got {n_log!r}")
+    if not (isinstance(log_period, int | float) and 0 < log_period < math.inf):
+        raise IntegratorError(f"log_period: must be > 0 and finite (s), got {log_period!r}")
+
+
+def _vector(name: str, v, n: int) -> np.ndarray:
+    a = np.ascontiguousarray(np.asarray(v, dtype=float).ravel())
+    if a.size != n:
+        raise IntegratorError(f"{name}: must have {n} entries (sizes from the CasADi Functions), got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise IntegratorError(f"{name}: must be finite, got {a.tolist()}")
+    return a
+
+
+def _disturbance(disturbance, nd: int, n_log: int) -> np.ndarray:
+    if nd == 0:
+        if disturbance is not None and np.size(disturbance) > 0:
+            raise IntegratorError("disturbance: p already fills the rhs's parameter input; pass disturbance=None")
+        return np.zeros(1)
+    if disturbance is None:
+        raise IntegratorError(f"disturbance: p leaves {nd} parameter entries for it; pass an ({n_log}, {nd}) array")
+    d = np.asarray(disturbance, dtype=float)
+    if d.ndim == 1 and nd == 1:
+        d = d[:, None]
+    if d.shape != (n_log, nd):
+        raise IntegratorError(f"disturbance: must have shape ({n_log}, {nd}) (one row per log interval), got {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise IntegratorError("disturbance: must be finite")
+    return np.ascontiguousarray(d)
+
+
+# -- symbolic preparation ------------------------------------------------------------------------
+def _sx(f: ca.Function, name: str, what: str, n_in: int) -> ca.Function:
+    """f as one SX Function named `name`: dense column inputs, dense outputs, common subexpressions merged."""
+    if not isinstance(f, ca.Function):
+        raise IntegratorError(f"{what}: must be a casadi.Function, got {type(f).__name__}")
+    if f.n_in() != n_in:
+        raise IntegratorError(f"{what}: must take {n_in} inputs, got {f.n_in()} ({', '.join(f.name_in())})")
+    for i in range(n_in):
+        if f.size2_in(i) > 1:
+            raise IntegratorError(f"{what}: input {f.name_in(i)!r} must be a column vector, got {f.size_in(i)}")
+    if not f.is_a("SXFunction"):
+        f = f.expand()
+    sym = [ca.SX.sym(f.name_in(i), f.numel_in(i)) for i in range(n_in)]
+    outs = f.call([ca.reshape(s, f.size_in(i)) for i, s in enumerate(sym)])
+    outs = [ca.cse(ca.densify(ca.vec(o))) for o in outs]
+    return ca.Function(name, sym, outs, list(f.name_in()), list(f.name_out()))
+
+
+def _names(f: ca.Function | None) -> tuple[str, ...]:
+    if f is None:
+        return ()
+    names = []
+    for i in range(f.n_out()):
+        n = f.numel_out(i)
+        names += [f.name_out(i)] if n == 1 else [f"{f.name_out(i)}[{k}]" for k in range(n)]
+    return tuple(names)
+
+
+def _concat_outputs(f: ca.Function, name: str) -> ca.Function:
+    sym = f.sx_in()
+    out = ca.vertcat(*[ca.vec(o) for o in f.call(sym)]) if f.n_out() else ca.SX(0, 1)
+    return ca.Function(name, sym, [out])
+
+
+# -- C rendering ---------------------------------------------------------------------------------
+def _lit(v: float) -> str:
+    return repr(float(v))
+
+
+def _combination(coeffs: np.ndarray, var: str = "K[{i}][n]") -> str:
+    terms = [f"{_lit(a)} * {var.format(i=i)}" for i, a in enumerate(coeffs) if a != 0.0]
+    return " + ".join(terms) if terms else "0.0"
+
+
+def render_method(tab: Tableau) -> str:
+    """C of one method: dense output and the segment integrator (templates/rk_method.c.in)."""
+    s = tab.stages
+    stages = []
+    for i in range(1, s):
+        target = "y1" if i == s - 1 else ("ys" if i == s - 2 else "yt")
+        stages.append(f"    for (int n = 0; n < NW; ++n) {target}[n] = y[n] + h * ({_combination(tab.a[i, :i])});")
+        stages.append(f"    ad_f(c, {target}, q, K[{i}]);")
+    weights = []
+    for i in range(s):
+        d = tab.dense[i]
+        if np.any(d != 0.0):
+            horner = _lit(d[-1])
+            for v in d[-2::-1]:
+                horner = f"{_lit(v)} + th * ({horner})"
+            weights.append(f"  bw[{i}] = th * ({horner});")
+        else:
+            weights.append(f"  bw[{i}] = 0.0;")
+    k = tab.error_order + 1
+    beta = PI_BETA_K / k
+    used = [i for i in range(s) if np.any(tab.dense[i] != 0.0)]
+    return Template((_TEMPLATES / "rk_method.c.in").read_text()).substitute(
+        M=tab.name,
+        title=tab.title,
+        S=s,
+        stages="\n".join(stages),
+        error_terms=_combination(tab.e),
+        dense_weights="\n".join(weights),
+        dense_terms=" + ".join(f"bw[{i}] * K[{i}][n]" for i in used),
+        expo1=_lit(1.0 / k - 0.75 * beta),
+        beta=_lit(beta),
+        hinit_order=k,
+        stiff_limit=_lit(STIFF_FRACTION * tab.real_stability_limit),
+    )
+
+
+def _render(functions: list[ca.Function], name: str, sizes: dict[str, int], driver: str, extra: str = "") -> str:
+    sizes = {
+        "SZ_ARG": max(f.sz_arg() for f in functions),
+        "SZ_RES": max(f.sz_res() for f in functions),
+        "SZ_IW": max(f.sz_iw() for f in functions),
+        "SZ_W": max(f.sz_w() for f in functions),
+        **sizes,
+    }
+    parts = [generate(functions, name), "".join(f"#define {k} {v}\n" for k, v in sizes.items())]
+    parts += [(_TEMPLATES / "rk_common.c.in").read_text(), extra]
+    body = (_TEMPLATES / driver).read_text()
+    for tab in TABLEAUS.values():
+        parts += [render_method(tab), Template(body).substitute(M=tab.name)]
+    return "\n".join(parts)
+
+
+def _ptr(a: np.ndarray) -> ctypes._Pointer:
+    return a.ctypes.data_as(_DBL)
+
+
+def _peaks(pk: np.ndarray, names: tuple[str, ...], points: int) -> Peaks:
+    n = len(names)
+    return Peaks(names, pk[:n].copy(), pk[n : 2 * n].copy(), pk[2 * n : 3 * n].copy(), pk[3 * n :].copy(), points)
+
+
+def _stats(st: np.ndarray) -> StepStats:
+    v = dict(zip(_ST, st.tolist(), strict=True))
+    return StepStats(
+        accepted=int(v["accepted"]),
+        rejected=int(v["rejected"]),
+        rhs_evaluations=int(v["rhs"]),
+        output_evaluations=int(v["out"]),
+        min_step=v["hmin"],
+        max_step=v["hmax"],
+        stiff_steps=int(v["stiff"]),
+        restarts=int(v["restarts"]),
+        controller_evaluations=int(v["ctrl"]),
+        t_end=v["t_end"],
+    )
+
+
+class _Engine:
+    """Shared part of the two loops: method, library, checks."""
+
+    _driver = ""
+    _entry = ""
+
+    def __init__(self, method: str, peak_points: int) -> None:
+        self.tableau = check_method(method)
+        if not (isinstance(peak_points, int) and 0 <= peak_points <= 64):
+            raise IntegratorError(f"peak_points: must be an integer in [0, 64], got {peak_points!r}; default {PEAK_POINTS}")
+        self.peak_points = peak_points
+        self._lib: ctypes.CDLL | None = None
+
+    @property
+    def method(self) -> str:
+        """Tableau name."""
+        return self.tableau.name
+
+    def _functions(self) -> tuple[list[ca.Function], dict[str, int], str, str]:  # pragma: no cover
+        raise NotImplementedError
+
+    def library(self) -> ctypes.CDLL:
+        """The compiled library of this model, every method in it (built once, cached on disk by content)."""
+        if self._lib is None:
+            fns, sizes, name, extra = self._functions()
+            self._lib = build_library(_render(fns, name, sizes, self._driver, extra), name)
+        return self._lib
+
+    def _entry_point(self):
+        f = getattr(self.library(), f"{self._entry}_{self.method}")
+        f.restype = ctypes.c_int
+        return f
+
+
+class AdaptiveLoop(_Engine):
+    """Compiled adaptive integration of a continuous loop w' = rhs(w, p), logging w and y(w, p).
+
+    Parameters
+    ----------
+    rhs : casadi.Function
+        (w, p) -> wdot: w a column of nw states, p a column of np parameters whose last nd
+        entries are the disturbance (nd = np - len(p) at `run`). SX or MX (expanded).
+    outputs : casadi.Function, optional
+        (w, p) -> y1, y2, ...: outputs logged and peaked (each flattened, concatenated in
+        order, named after the Function's outputs). None: no outputs.
+    method : str
+        ``tsit5`` (default), ``dopri5`` or ``bs3`` (see `hgdctl.sim.tableaus`).
+    peak_points : int
+        Interior dense-output points per accepted step for the true peaks (default
+        `PEAK_POINTS`, at theta = i / (peak_points + 1)); the step ends always count.
+
+    Examples
+    --------
+    The closed loop of a design: ``AdaptiveLoop(cl.rhs, outputs).run(w0, cl.parameters, dphi,
+    n_log, log_period)`` with ``outputs`` a Function of (w, pe) returning u, s, e.
+    """
+
+    _driver = "run_continuous.c.in"
+    _entry = "hgd_ad_cont"
+
+    def __init__(
+        self,
+        rhs: ca.Function,
+        outputs: ca.Function | None = None,
+        method: str = DEFAULT_METHOD,
+        peak_points: int = PEAK_POINTS,
+    ) -> None:
+        super().__init__(method, peak_points)
+        self.rhs = _sx(rhs, "ad_rhs", "rhs", 2)
+        self.nw, self.np = self.rhs.numel_in(0), self.rhs.numel_in(1)
+        if self.rhs.n_out() != 1 or self.rhs.numel_out(0) != self.nw:
+            raise IntegratorError(f"rhs: must return one output wdot of {self.nw} entries (the size of w)")
+        if outputs is None:
+            w, p = self.rhs.sx_in()
+            outputs = ca.Function("ad_out", [w, p], [ca.SX(0, 1)])
+        out = _sx(outputs, "ad_out", "outputs", 2)
+        if (out.numel_in(0), out.numel_in(1)) != (self.nw, self.np):
+            raise IntegratorError(
+                f"outputs: inputs must be (w, p) of sizes ({self.nw}, {self.np}) like rhs, got "
+                f"({out.numel_in(0)}, {out.numel_in(1)})"
+            )
+        self.output_names = _names(outputs)
+        self.outputs = _concat_outputs(out, "ad_out")
+        self.ny = self.outputs.numel_out(0)
+
+    def _functions(self) -> tuple[list[ca.Function], dict[str, int], str, str]:
+        return [self.rhs, self.outputs], {"NW": self.nw, "NQ": self.np, "NY": self.ny}, "hgdad", ""
+
+    def run(
+        self,
+        w0: np.ndarray,
+        p: np.ndarray,
+        disturbance: np.ndarray | None,
+        n_log: int,
+        log_period: float,
+        *,
+        rtol: float = DEFAULT_RTOL,
+        atol: float | np.ndarray = DEFAULT_ATOL,
+        max_step: float = math.inf,
+        max_steps: int = DEFAULT_MAX_STEPS,
+        first_step: float | None = None,
+        fixed_step: float | None = None,
+    ) -> AdaptiveResult:
+        """Integrate from t = 0 to n_log log_period in one C call.
+
+        Parameters
+        ----------
+        w0 : array_like
+            Initial state, nw values.
+        p : array_like
+            Parameters: the first np - nd entries of the rhs's parameter input.
+        disturbance : array_like or None
+            (n_log, nd) (or (n_log,) when nd = 1): the last nd parameter entries on each log
+            interval; the integrator restarts where they change. None when nd = 0.
+        n_log : int
+            Log intervals; the states are logged at k log_period, k = 0 .. n_log.
+        log_period : float
+            Log period (s).
+        rtol, atol : float
+            Tolerances of the error estimate: RMS over the states of err / (atol + rtol max(|y0|, |y1|)) <= 1
+            (atol per state in the state's units, or one value for all).
+        max_step : float
+            Largest step (s); default no limit.
+        max_steps : int
+            Attempted steps (accepted + rejected) allowed; the run ends with status ``max-steps`` beyond.
+        first_step : float, optional
+            First step (s); default Hairer's estimate.
+        fixed_step : float, optional
+            Every step this long (s), no error control (for order tests and fixed-step comparisons).
+        """
+        w0 = _vector("w0", w0, self.nw)
+        _check_timing(n_log, log_period)
+        p = np.asarray(p, dtype=float).ravel()
+        nd = self.np - p.size
+        if nd < 0:
+            raise IntegratorError(f"p: has {p.size} entries, the rhs's parameter input only {self.np}")
+        p = _vector("p", p, p.size)
+        dist = _disturbance(disturbance, nd, n_log)
+        atol_v = check_tolerances(rtol, atol, self.nw)
+        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps)
+        settings[0] = rtol
+        W = np.full((n_log + 1, self.nw), np.nan)
+        Y = np.full((n_log + 1, self.ny), np.nan)
+        pk = np.zeros(4 * self.ny + 1)
+        st = np.zeros(len(_ST))
+        f = self._entry_point()
+        code = f(
+            *(_ptr(w0), _ptr(p), ctypes.c_long(nd), _ptr(dist), ctypes.c_long(n_log), ctypes.c_double(log_period)),
+            *(_ptr(settings), _ptr(atol_v), ctypes.c_long(max_steps), ctypes.c_int(self.peak_points)),
+            *(_ptr(W), _ptr(Y), _ptr(pk), _ptr(st)),
+        )
+        stats = _stats(st)
+        return AdaptiveResult(
+            time=np.arange(n_log + 1) * log_period,
+            states=W,
+            outputs=Y,
+            peaks=_peaks(pk[: 4 * self.ny], self.output_names, self.peak_points),
+            stats=stats,
+            status=STATUS[code],
+            method=self.method,
+            rtol=float(rtol),
+            atol=atol_v,
+            n_logged=int(st[_ST.index("logged")]),
+        )
+
+
+class SampledLoop(_Engine):
+    """Compiled sampled-data loop: a discrete controller every Ts, the plant integrated adaptively between samples.
+
+    Parameters
+    ----------
+    plant : casadi.Function
+        (x, u, p) -> xdot: x of nx states (quadratures such as int e^2 dt may be among them),
+        u the held input, p the plant parameters whose last nd entries are the disturbance.
+    controller : casadi.Function
+        (x, z, pc) -> (u, z_next, ...): one sample. It reads the first numel(x) plant states;
+        z is its state (any size, z_next the same); every output is logged at the log instants
+        and peaked over all samples.
+    outputs : casadi.Function, optional
+        (x, u, p) -> y...: continuous plant outputs (e.g. e), logged and peaked over every step
+        and its dense output like `AdaptiveLoop`'s.
+    method, peak_points
+        As for `AdaptiveLoop`.
+    """
+
+    _driver = "run_sampled.c.in"
+    _entry = "hgd_ad_samp"
+
+    def __init__(
+        self,
+        plant: ca.Function,
+        controller: ca.Function,
+        outputs: ca.Function | None = None,
+        method: str = DEFAULT_METHOD,
+        peak_points: int = PEAK_POINTS,
+    ) -> None:
+        super().__init__(method, peak_points)
+        f = _sx(plant, "ad_plant", "plant", 3)
+        self.nx, self.nu, self.np = f.numel_in(0), f.numel_in(1), f.numel_in(2)
+        if f.n_out() != 1 or f.numel_out(0) != self.nx:
+            raise IntegratorError(f"plant: must return one output xdot of {self.nx} entries (the size of x)")
+        ctrl = _sx(controller, "ad_ctrl", "controller", 3)
+        self.nxc, self.nz, self.npc = ctrl.numel_in(0), ctrl.numel_in(1), ctrl.numel_in(2)
+        if self.nxc > self.nx:
+            raise IntegratorError(f"controller: reads {self.nxc} states, the plant has only {self.nx}")
+        if ctrl.n_out() < 2 or ctrl.numel_out(0) != self.nu or ctrl.numel_out(1) != self.nz:
+            raise IntegratorError(
+                f"controller: outputs must start with u ({self.nu} entries, the plant's input) and "
+                f"z_next ({self.nz} entries, the size of z)"
+            )
+        self.controller = ctrl
+        self.controller_names = _names(controller)
+        self.nco = sum(ctrl.numel_out(i) for i in range(ctrl.n_out()))
+        # The engine integrates x' = ad_rhs(x, q) with q = [p; u]: the same C as the continuous loop.
+        x, u, p = f.sx_in()
+        self.rhs = ca.Function("ad_rhs", [x, ca.vertcat(p, u)], [f(x, u, p)])
+        if outputs is None:
+            yo, self.output_names = ca.SX(0, 1), ()
+        else:
+            out = _sx(outputs, "ad_y", "outputs", 3)
+            if (out.numel_in(0), out.numel_in(1), out.numel_in(2)) != (self.nx, self.nu, self.np):
+                raise IntegratorError(f"outputs: inputs must be (x, u, p) of sizes ({self.nx}, {self.nu}, {self.np})")
+            yo = ca.vertcat(*[ca.vec(o) for o in out.call([x, u, p])])
+            self.output_names = _names(outputs)
+        self.outputs = ca.Function("ad_out", [x, ca.vertcat(p, u)], [yo])
+        self.ny = self.outputs.numel_out(0)
+
+    def _functions(self) -> tuple[list[ca.Function], dict[str, int], str, str]:
+        offsets = np.cumsum([0] + [self.controller.numel_out(i) for i in range(self.controller.n_out())])
+        res = "".join(f"  c->res[{i}] = co + {o};\n" for i, o in enumerate(offsets[:-1]))
+        wrapper = (
+            "static void ad_ctrl_eval(ad_ctx* c, const double* x, const double* z, const double* pc, double* co) {\n"
+            "  c->arg[0] = x;\n  c->arg[1] = z;\n  c->arg[2] = pc;\n"
+            f"{res}  ad_ctrl(c->arg, c->res, c->iw, c->work, 0);\n}}\n"
+        )
+        sizes = {"NW": self.nx, "NQ": self.np + self.nu, "NY": self.ny, "NU": self.nu, "NZ": self.nz}
+        sizes |= {"NXC": self.nxc, "NCO": self.nco}
+        return [self.rhs, self.outputs, self.controller], sizes, "hgdads", wrapper
+
+    def run(
+        self,
+        x0: np.ndarray,
+        z0: np.ndarray,
+        p: np.ndarray,
+        pc: np.ndarray,
+        disturbance: np.ndarray | None,
+        n_log: int,
+        log_period: float,
+        ts: float,
+        *,
+        rtol: float = DEFAULT_RTOL,
+        atol: float | np.ndarray = DEFAULT_ATOL,
+        max_step: float = math.inf,
+        max_steps: int = DEFAULT_MAX_STEPS,
+        first_step: float | None = None,
+        fixed_step: float | None = None,
+    ) -> SampledResult:
+        """Run the sampled-data loop from t = 0 to n_log log_period in one C call.
+
+        Parameters
+        ----------
+        x0, z0 : array_like
+            Initial plant and controller states.
+        p : array_like
+            Plant parameters: the first np - nd entries of the plant's parameter input.
+        pc : array_like
+            Controller parameters.
+        disturbance : array_like or None
+            (n_log, nd) per log interval, as for `AdaptiveLoop.run`.
+        n_log, log_period : int, float
+            Log intervals and period (s); log_period must be a whole number of controller periods.
+        ts : float
+            Controller period (s).
+        rtol, atol, max_step, max_steps, first_step, fixed_step
+            As for `AdaptiveLoop.run`; max_step applies inside a sample period.
+        """
+        x0 = _vector("x0", x0, self.nx)
+        z0 = _vector("z0", z0, self.nz) if self.nz else np.zeros(1)
+        pc = _vector("pc", pc, self.npc) if self.npc else np.zeros(1)
+        _check_timing(n_log, log_period)
+        if not (isinstance(ts, int | float) and 0 < ts < math.inf):
+            raise IntegratorError(f"ts: must be > 0 and finite (s), got {ts!r}")
+        m = round(log_period / ts)
+        if m < 1 or abs(m * ts - log_period) > 1e-9 * log_period:
+            raise IntegratorError(f"log_period: {log_period:g} s must be a whole number of controller periods ts = {ts:g} s")
+        p = np.asarray(p, dtype=float).ravel()
+        nd = self.np - p.size
+        if nd < 0:
+            raise IntegratorError(f"p: has {p.size} entries, the plant's parameter input only {self.np}")
+        p = _vector("p", p, p.size) if p.size else np.zeros(1)
+        dist = _disturbance(disturbance, nd, n_log)
+        atol_v = check_tolerances(rtol, atol, self.nx)
+        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps)
+        settings[0] = rtol
+        W = np.full((n_log + 1, self.nx), np.nan)
+        Z = np.full((n_log + 1, self.nz), np.nan)
+        Y = np.full((n_log + 1, self.ny), np.nan)
+        C = np.full((n_log + 1, self.nco), np.nan)
+        pk, cpk = np.zeros(4 * self.ny + 1), np.zeros(4 * self.nco + 1)
+        st = np.zeros(len(_ST))
+        f = self._entry_point()
+        code = f(
+            *(_ptr(x0), _ptr(z0), _ptr(p), ctypes.c_long(nd), _ptr(pc), _ptr(dist)),
+            *(ctypes.c_long(n_log), ctypes.c_long(m), ctypes.c_double(log_period / m)),
+            *(_ptr(settings), _ptr(atol_v), ctypes.c_long(max_steps), ctypes.c_int(self.peak_points)),
+            *(_ptr(W), _ptr(Z), _ptr(Y), _ptr(C), _ptr(pk), _ptr(cpk), _ptr(st)),
+        )
+        return SampledResult(
+            time=np.arange(n_log + 1) * log_period,
+            states=W,
+            outputs=Y,
+            peaks=_peaks(pk[: 4 * self.ny], self.output_names, self.peak_points),
+            stats=_stats(st),
+            status=STATUS[code],
+            method=self.method,
+            rtol=float(rtol),
+            atol=atol_v,
+            n_logged=int(st[_ST.index("logged")]),
+            controller_state=Z,
+            controller_outputs=C,
+            controller_peaks=_peaks(cpk[: 4 * self.nco], self.controller_names, 0),
+            ts=log_period / m,
+        )

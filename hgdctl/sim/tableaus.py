@@ -1,0 +1,262 @@
+"""[5] Butcher tableaus of the embedded explicit Runge-Kutta pairs of `integrators`, with their dense output.
+
+Each pair is FSAL (first same as last: the last stage is f at the new solution, reused as
+the next step's first stage) and carries a continuous extension written as polynomials
+P_i(theta) so that y(t + theta h) = y + h sum_i P_i(theta) k_i. The coefficients are data;
+`integrators` renders them into C.
+
+- ``dopri5``: Dormand & Prince (1980) 5(4), 7 stages, Hairer's 4th-order dense output
+  (Hairer, Norsett & Wanner, *Solving ODEs I*, II.6, code DOPRI5's ``CONTD5``).
+- ``tsit5``: Tsitouras (2011) 5(4), 7 stages, its 4th-order interpolant (Comput. Math.
+  Appl. 62, 770-775).
+- ``bs3``: Bogacki & Shampine (1989) 3(2), 4 stages, cubic Hermite dense output (MATLAB's
+  ode23, SciPy's RK23).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction as F
+from functools import cached_property
+
+import numpy as np
+import scipy.optimize
+
+
+@dataclass(frozen=True)
+class Tableau:
+    """An embedded explicit Runge-Kutta pair with a dense output, FSAL.
+
+    Attributes
+    ----------
+    name : str
+        Key used by ``method=`` (``dopri5``, ``tsit5``, ``bs3``).
+    title : str
+        Human-readable name and reference.
+    order : int
+        Order of the propagated solution (local extrapolation: the higher of the pair).
+    error_order : int
+        Order of the embedded solution; the error estimate is O(h^(error_order + 1)).
+    dense_order : int
+        Order of the continuous extension.
+    c : ndarray
+        Nodes, shape (s,).
+    a : ndarray
+        Strictly lower-triangular stage matrix, shape (s, s); the last row equals b (FSAL).
+    b : ndarray
+        Weights of the propagated solution, shape (s,), b[-1] = 0.
+    e : ndarray
+        Error weights b - b_hat, shape (s,).
+    dense : ndarray
+        dense[i, m] is the coefficient of theta^(m + 1) in P_i(theta), shape (s, degree).
+    """
+
+    name: str
+    title: str
+    order: int
+    error_order: int
+    dense_order: int
+    c: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    e: np.ndarray
+    dense: np.ndarray
+
+    def __hash__(self) -> int:
+        return hash(self.name)
+
+    @property
+    def stages(self) -> int:
+        """Number of stages s (the last is the FSAL stage: s - 1 new evaluations per step)."""
+        return self.c.size
+
+    def dense_weights(self, theta: float) -> np.ndarray:
+        """P_i(theta) for every stage, shape (s,)."""
+        powers = theta ** np.arange(1, self.dense.shape[1] + 1)
+        return self.dense @ powers
+
+    def stability_polynomial(self) -> np.ndarray:
+        """Coefficients of R(z) = 1 + z b^T (I - z A)^-1 1, lowest power first."""
+        coeffs, v = [1.0], np.ones(self.stages)
+        for _ in range(self.stages):
+            coeffs.append(float(self.b @ v))
+            v = self.a @ v
+        return np.trim_zeros(np.array(coeffs), "b")
+
+    @cached_property
+    def real_stability_limit(self) -> float:
+        """Largest x with |R(-y)| <= 1 for all 0 < y <= x: the step limit h |lambda| on the negative real axis."""
+        poly = np.polynomial.Polynomial(self.stability_polynomial())
+        grid = np.linspace(1e-3, 10.0, 10001)
+        bad = np.abs(poly(-grid)) > 1.0
+        first = grid[np.argmax(bad)]
+        return float(scipy.optimize.brentq(lambda y: abs(poly(-y)) - 1.0, first - grid[1] + grid[0], first))
+
+
+def _lower(rows: list[list], s: int) -> np.ndarray:
+    a = np.zeros((s, s))
+    for i, row in enumerate(rows, start=1):
+        a[i, : len(row)] = [float(v) for v in row]
+    return a
+
+
+def _pmul(p: list[F], q: list[F]) -> list[F]:
+    out = [F(0)] * (len(p) + len(q) - 1)
+    for i, u in enumerate(p):
+        for j, v in enumerate(q):
+            out[i + j] += u * v
+    return out
+
+
+def _padd(p: list[F], q: list[F]) -> list[F]:
+    n = max(len(p), len(q))
+    return [(p[i] if i < len(p) else F(0)) + (q[i] if i < len(q) else F(0)) for i in range(n)]
+
+
+def _hermite_dense(b: np.ndarray) -> np.ndarray:
+    """Cubic Hermite interpolation of (y0, f0, y1, f1) in the P_i(theta) form (FSAL: f1 = k_s)."""
+    s = b.size
+    h10 = np.array([1.0, -2.0, 1.0])  # theta - 2 theta^2 + theta^3
+    h01 = np.array([0.0, 3.0, -2.0])  # 3 theta^2 - 2 theta^3
+    h11 = np.array([0.0, -1.0, 1.0])  # -theta^2 + theta^3
+    dense = np.outer(b, h01)
+    dense[0] += h10
+    dense[s - 1] += h11
+    return dense
+
+
+def _dopri5() -> Tableau:
+    s = 7
+    a = [
+        [F(1, 5)],
+        [F(3, 40), F(9, 40)],
+        [F(44, 45), F(-56, 15), F(32, 9)],
+        [F(19372, 6561), F(-25360, 2187), F(64448, 6561), F(-212, 729)],
+        [F(9017, 3168), F(-355, 33), F(46732, 5247), F(49, 176), F(-5103, 18656)],
+        [F(35, 384), F(0), F(500, 1113), F(125, 192), F(-2187, 6784), F(11, 84)],
+    ]
+    b_exact = [*a[-1], F(0)]
+    e_exact = [F(71, 57600), F(0), F(-71, 16695), F(71, 1920), F(-17253, 339200), F(22, 525), F(-1, 40)]
+    d = [F(-12715105075, 11282082432), F(0), F(87487479700, 32700410799), F(-10690763975, 1880347072)]
+    d += [F(701980252875, 199316789632), F(-1453857185, 822651844), F(69997945, 29380423)]
+    # Hairer's CONTD5: y0 + th (ydiff + (1 - th)(bspl + th (r4 + (1 - th) r5))) with ydiff = h b.k,
+    # bspl = h k1 - ydiff, r4 = ydiff - h k7 - bspl, r5 = h d.k; expanded here per stage, exactly.
+    dense = []
+    for i in range(s):
+        ydiff, k1, k7 = b_exact[i], F(int(i == 0)), F(int(i == s - 1))
+        bspl = k1 - ydiff
+        r4 = ydiff - k7 - bspl
+        # th (ydiff + (1 - th)(bspl + th (r4 + (1 - th) d))), expanded by hand in exact arithmetic:
+        inner = _pmul([F(1), F(-1)], [d[i]])  # (1 - th) d
+        inner = _padd([r4], inner)  # r4 + (1 - th) d
+        inner = _padd([bspl], _pmul([F(0), F(1)], inner))  # bspl + th (...)
+        inner = _padd([ydiff], _pmul([F(1), F(-1)], inner))  # ydiff + (1 - th)(...)
+        poly = _pmul([F(0), F(1)], inner)
+        dense.append([float(v) for v in (poly + [F(0)] * 6)[1:5]])
+    return Tableau(
+        name="dopri5",
+        title="Dormand-Prince 5(4), Hairer's dense output of order 4",
+        order=5,
+        error_order=4,
+        dense_order=4,
+        c=np.array([0.0, 0.2, 0.3, 0.8, 8 / 9, 1.0, 1.0]),
+        a=_lower(a, s),
+        b=np.array([float(v) for v in b_exact]),
+        e=np.array([float(v) for v in e_exact]),
+        dense=np.array(dense),
+    )
+
+
+def _tsit5() -> Tableau:
+    s = 7
+    a = [
+        [0.161],
+        [-0.008480655492356988544426874250230774675121177393430391537369234245294192976164141156943],
+        [2.897153057105493432130432594192938764924887287701866490314866693455023795137503079289],
+        [5.325864828439256604428877920840511317836476253097040101202360397727981648835607691791],
+        [5.861455442946420028659251486982647890394337666164814434818157239052507339770711679748],
+        [0.09646076681806522951816731316512876333711995238157997181903319145764851595234062815396],
+    ]
+    a[1].append(0.3354806554923569885444268742502307746751211773934303915373692342452941929761641411569)
+    a[2] += [
+        -6.359448489975074843148159912383825625952700647415626703305928850207288721235210244366,
+        4.362295432869581411017727318190886861027813359713760212991062156752264926097707165077,
+    ]
+    a[3] += [
+        -11.74888356406282787774717033978577296188744178259862899288666928009020615663593781589,
+        7.495539342889836208304604784564358155658679161518186721010132816213648793440552049753,
+        -0.09249506636175524925650207933207191611349983406029535244034750452930469056411389539635,
+    ]
+    a[4] += [
+        -12.92096931784710929170611868178335939541780751955743459166312250439928519268343184452,
+        8.159367898576158643180400794539253485181918321135053305748355423955009222648673734986,
+        -0.07158497328140099722453054252582973869127213147363544882721139659546372402303777878835,
+        -0.02826905039406838290900305721271224146717633626879770007617876201276764571291579142206,
+    ]
+    a[5] += [
+        0.01,
+        0.4798896504144995747752495322905965199130404621990332488332634944254542060153074523509,
+        1.379008574103741893192274821856872770756462643091360525934940067397245698027561293331,
+        -3.290069515436080679901047585711363850115683290894936158531296799594813811049925401677,
+        2.324710524099773982415355918398765796109060233222962411944060046314465391054716027841,
+    ]
+    b = np.array([*a[-1], 0.0])
+    b_hat = np.array(
+        [
+            0.09468075576583945807478876255758922856117527357724631226139574065785592789071067303271,
+            0.009183565540343253096776363936645313759813746240984095238905939532922955247253608687270,
+            0.4877705284247615707855642599631228241516691959761363774365216240304071651579571959813,
+            1.234297566930478985655109673884237654035539930748192848315425833500484878378061439761,
+            -2.707712349983525454881109975059321670689605166938197378763992255714444407154902012702,
+            1.866628418170587035753719399566211498666255505244122593996591602841258328965767580089,
+            1 / 66,
+        ]
+    )
+    # The interpolant's weights b_i(theta) in Tsitouras' factored form, expanded to powers of theta.
+    P = np.polynomial.Polynomial
+    th = P([0, 1])
+    polys = [
+        -1.0530884977290216 * th * (th - 1.3299890189751412) * (th**2 - 1.4364028541716351 * th + 0.7139816917074209),
+        0.1017 * th**2 * (th**2 - 2.1966568338249754 * th + 1.2949852507374631),
+        2.490627285651252793 * th**2 * (th**2 - 2.38535645472061657 * th + 1.57803468208092486),
+        -16.54810288924490272 * (th - 1.21712927295533244) * (th - 0.61620406037800089) * th**2,
+        47.37952196281928122 * (th - 1.203071208372362603) * (th - 0.658047292653547382) * th**2,
+        -34.87065786149660974 * (th - 1.2) * (th - 0.666666666666666667) * th**2,
+        2.5 * (th - 1) * (th - 0.6) * th**2,
+    ]
+    dense = np.array([np.pad(p.coef, (0, 5 - p.coef.size))[1:5] for p in polys])
+    return Tableau(
+        name="tsit5",
+        title="Tsitouras 5(4), its dense output of order 4",
+        order=5,
+        error_order=4,
+        dense_order=4,
+        c=np.array([0.0, 0.161, 0.327, 0.9, 0.9800255409045096857298102862870245954942137979563024768854764293, 1, 1]),
+        a=_lower(a, s),
+        b=b,
+        e=b - b_hat,
+        dense=dense,
+    )
+
+
+def _bs3() -> Tableau:
+    s = 4
+    a = [[F(1, 2)], [F(0), F(3, 4)], [F(2, 9), F(1, 3), F(4, 9)]]
+    b = np.array([2 / 9, 1 / 3, 4 / 9, 0.0])
+    b_hat = np.array([7 / 24, 1 / 4, 1 / 3, 1 / 8])
+    return Tableau(
+        name="bs3",
+        title="Bogacki-Shampine 3(2), cubic Hermite dense output",
+        order=3,
+        error_order=2,
+        dense_order=3,
+        c=np.array([0.0, 0.5, 0.75, 1.0]),
+        a=_lower(a, s),
+        b=b,
+        e=b - b_hat,
+        dense=_hermite_dense(b),
+    )
+
+
+#: The pairs by ``method=`` name.
+TABLEAUS: dict[str, Tableau] = {t.name: t for t in (_dopri5(), _tsit5(), _bs3())}
