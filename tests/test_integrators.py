@@ -224,8 +224,18 @@ def test_sampled_paper_qismc_matches_fixed_rk4() -> None:
     p, x0 = cl.parameters, np.array(d.simulation.x0)
     z0 = float(cl.controller.function("init")(x0, p[cl.n_plant :]))
     n_log = round(d.simulation.horizon / d.simulation.log_period)
-    r = loop.run(np.r_[x0, 0.0, 0.0], [z0], p[: cl.n_plant], p[cl.n_plant :], np.zeros(n_log), n_log,
-                 d.simulation.log_period, d.simulation.ts, rtol=1e-10, atol=1e-12)
+    r = loop.run(
+        np.r_[x0, 0.0, 0.0],
+        [z0],
+        p[: cl.n_plant],
+        p[cl.n_plant :],
+        np.zeros(n_log),
+        n_log,
+        d.simulation.log_period,
+        d.simulation.ts,
+        rtol=1e-10,
+        atol=1e-12,
+    )
     ref = cl.run(dt=1e-6, warn=False)
     assert r.ok
     assert np.max(np.abs(r.states[:, :4] - ref.states.T) / np.max(np.abs(ref.states), axis=1)) < SAMPLED_RK4_RTOL

@@ -23,15 +23,18 @@ from __future__ import annotations
 
 import ctypes
 import math
-from dataclasses import dataclass
-from pathlib import Path
-from string import Template
 
 import casadi as ca
 import numpy as np
 
-from hgdctl.core.cbuild import build_library, generate
+from hgdctl.core.cbuild import build_library
 from hgdctl.core.errors import HgdctlError
+from hgdctl.sim.rkcode import render_source
+from hgdctl.sim.rkresult import STAT_SLOTS, STATUS, peaks_from, stats_from
+from hgdctl.sim.rkresult import AdaptiveResult as AdaptiveResult
+from hgdctl.sim.rkresult import Peaks as Peaks
+from hgdctl.sim.rkresult import SampledResult as SampledResult
+from hgdctl.sim.rkresult import StepStats as StepStats
 from hgdctl.sim.tableaus import TABLEAUS, Tableau
 
 #: Default method, measured on the paper's QISMC loop (fewest rhs evaluations at matched accuracy).
@@ -44,160 +47,14 @@ DEFAULT_ATOL = 1e-9
 DEFAULT_MAX_STEPS = 1_000_000
 #: Output evaluations strictly inside every accepted step for the true peaks (at theta = i / 5).
 PEAK_POINTS = 4
-#: A step counts as stability-limited when its estimated h |lambda| exceeds this fraction of the
-#: method's stability limit on the negative real axis.
-STIFF_FRACTION = 0.9
 #: Smallest rtol accepted: 100 machine epsilons (double precision cannot deliver less).
 RTOL_MIN = 100 * float(np.finfo(float).eps)
-#: Hairer's PI controller: beta = PI_BETA_K / k with k = error_order + 1 (0.04 for a 5(4) pair, as DOPRI5).
-PI_BETA_K = 0.2
 
-#: C return codes -> `AdaptiveResult.status`.
-STATUS = {0: "ok", 1: "non-finite", 2: "step-underflow", 3: "max-steps"}
-_STATUS_TEXT = {
-    "ok": "finished",
-    "non-finite": "a state or output became NaN or Inf",
-    "step-underflow": "the step size fell below 10 machine epsilons of t",
-    "max-steps": "max_steps attempted steps reached before the end",
-}
-# Slots of the C stats array (rk_common.c.in).
-_ST = ("accepted", "rejected", "rhs", "out", "hmin", "hmax", "stiff", "restarts", "t_end", "logged", "hmin_all", "ctrl")
-
-_TEMPLATES = Path(__file__).parent / "templates"
 _DBL = ctypes.POINTER(ctypes.c_double)
 
 
 class IntegratorError(HgdctlError):
     """A bad argument to the adaptive integrator (tolerance, step, method, sizes)."""
-
-
-@dataclass(frozen=True)
-class StepStats:
-    """What the integrator did in one run."""
-
-    accepted: int
-    """Accepted steps."""
-    rejected: int
-    """Rejected step attempts (error estimate above tolerance, or a non-finite stage)."""
-    rhs_evaluations: int
-    """Right-hand-side evaluations, including restarts and the initial-step estimate."""
-    output_evaluations: int
-    """Output evaluations (log instants and peak points)."""
-    min_step: float
-    """Smallest accepted step (s), not counting steps shortened to land on a restart or the end."""
-    max_step: float
-    """Largest accepted step (s)."""
-    stiff_steps: int
-    """Accepted steps whose estimated h |lambda| exceeds STIFF_FRACTION of the stability limit."""
-    restarts: int
-    """Restarts (first stage recomputed): disturbance changes, or samples of a sampled-data loop."""
-    controller_evaluations: int
-    """Controller samples evaluated (sampled-data loop; 0 for a continuous one)."""
-    t_end: float
-    """Time reached (s): the horizon when the run is ok."""
-
-    @property
-    def rejected_fraction(self) -> float:
-        """Rejected / attempted steps."""
-        total = self.accepted + self.rejected
-        return self.rejected / total if total else 0.0
-
-    @property
-    def stiff_fraction(self) -> float:
-        """Stability-limited / accepted steps."""
-        return self.stiff_steps / self.accepted if self.accepted else 0.0
-
-
-@dataclass(frozen=True)
-class Peaks:
-    """True extrema of the outputs over a run (units of each output; times in s)."""
-
-    names: tuple[str, ...]
-    """Output names, one per column."""
-    maximum: np.ndarray
-    """Largest value of each output, shape (ny,)."""
-    minimum: np.ndarray
-    """Smallest value of each output, shape (ny,)."""
-    t_max: np.ndarray
-    """Time of the maximum (s), shape (ny,)."""
-    t_min: np.ndarray
-    """Time of the minimum (s), shape (ny,)."""
-    points_per_step: int
-    """Interior dense-output points per accepted step (besides its end); 0 for sampled controller outputs."""
-
-    def max_abs(self, name: str) -> float:
-        """max |output| over the run."""
-        i = self.names.index(name)
-        return float(max(abs(self.maximum[i]), abs(self.minimum[i])))
-
-    def max(self, name: str) -> float:
-        """Largest value of one output."""
-        return float(self.maximum[self.names.index(name)])
-
-    def min(self, name: str) -> float:
-        """Smallest value of one output."""
-        return float(self.minimum[self.names.index(name)])
-
-
-@dataclass(frozen=True)
-class AdaptiveResult:
-    """One adaptive run: logs at the log instants, true peaks, step statistics.
-
-    Rows after `n_logged` are NaN when the run stopped early (`ok` is False).
-    """
-
-    time: np.ndarray
-    """Log instants k log_period (s), shape (n_log + 1,)."""
-    states: np.ndarray
-    """State at the log instants (units of the model), shape (n_log + 1, nw)."""
-    outputs: np.ndarray
-    """Outputs at the log instants, shape (n_log + 1, ny); names in `peaks.names`."""
-    peaks: Peaks
-    """True extrema of the outputs."""
-    stats: StepStats
-    """Steps, rejections, evaluations."""
-    status: str
-    """``ok``, ``non-finite``, ``step-underflow`` or ``max-steps``."""
-    method: str
-    """Tableau name."""
-    rtol: float
-    """Relative tolerance used."""
-    atol: np.ndarray
-    """Absolute tolerance per state used."""
-    n_logged: int
-    """Valid rows of `states` and `outputs`."""
-
-    @property
-    def ok(self) -> bool:
-        """True when the run reached the end with every value finite."""
-        return self.status == "ok"
-
-    @property
-    def message(self) -> str:
-        """One line saying how the run ended."""
-        return f"{self.status}: {_STATUS_TEXT[self.status]} (t = {self.stats.t_end:.6g} s)"
-
-    def output(self, name: str) -> np.ndarray:
-        """One output at the log instants."""
-        return self.outputs[:, self.peaks.names.index(name)]
-
-
-@dataclass(frozen=True)
-class SampledResult(AdaptiveResult):
-    """One adaptive sampled-data run: `AdaptiveResult` plus the controller's samples."""
-
-    controller_state: np.ndarray
-    """Controller state z at the log instants (before that sample's update), shape (n_log + 1, nz)."""
-    controller_outputs: np.ndarray
-    """Every controller output at the log instants, flattened, shape (n_log + 1, nco); names in `controller_peaks`."""
-    controller_peaks: Peaks
-    """Extrema of the controller outputs over every sample."""
-    ts: float
-    """Controller period (s)."""
-
-    def controller_output(self, name: str) -> np.ndarray:
-        """One controller output at the log instants."""
-        return self.controller_outputs[:, self.controller_peaks.names.index(name)]
 
 
 # -- argument checks ---------------------------------------------------------------------------
@@ -309,91 +166,8 @@ def _concat_outputs(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, sym, [out])
 
 
-# -- C rendering ---------------------------------------------------------------------------------
-def _lit(v: float) -> str:
-    return repr(float(v))
-
-
-def _combination(coeffs: np.ndarray, var: str = "K[{i}][n]") -> str:
-    terms = [f"{_lit(a)} * {var.format(i=i)}" for i, a in enumerate(coeffs) if a != 0.0]
-    return " + ".join(terms) if terms else "0.0"
-
-
-def render_method(tab: Tableau) -> str:
-    """C of one method: dense output and the segment integrator (templates/rk_method.c.in)."""
-    s = tab.stages
-    stages = []
-    for i in range(1, s):
-        target = "y1" if i == s - 1 else ("ys" if i == s - 2 else "yt")
-        stages.append(f"    for (int n = 0; n < NW; ++n) {target}[n] = y[n] + h * ({_combination(tab.a[i, :i])});")
-        stages.append(f"    ad_f(c, {target}, q, K[{i}]);")
-    weights = []
-    for i in range(s):
-        d = tab.dense[i]
-        if np.any(d != 0.0):
-            horner = _lit(d[-1])
-            for v in d[-2::-1]:
-                horner = f"{_lit(v)} + th * ({horner})"
-            weights.append(f"  bw[{i}] = th * ({horner});")
-        else:
-            weights.append(f"  bw[{i}] = 0.0;")
-    k = tab.error_order + 1
-    beta = PI_BETA_K / k
-    used = [i for i in range(s) if np.any(tab.dense[i] != 0.0)]
-    return Template((_TEMPLATES / "rk_method.c.in").read_text()).substitute(
-        M=tab.name,
-        title=tab.title,
-        S=s,
-        stages="\n".join(stages),
-        error_terms=_combination(tab.e),
-        dense_weights="\n".join(weights),
-        dense_terms=" + ".join(f"bw[{i}] * K[{i}][n]" for i in used),
-        expo1=_lit(1.0 / k - 0.75 * beta),
-        beta=_lit(beta),
-        hinit_order=k,
-        stiff_limit=_lit(STIFF_FRACTION * tab.real_stability_limit),
-    )
-
-
-def _render(functions: list[ca.Function], name: str, sizes: dict[str, int], driver: str, extra: str = "") -> str:
-    sizes = {
-        "SZ_ARG": max(f.sz_arg() for f in functions),
-        "SZ_RES": max(f.sz_res() for f in functions),
-        "SZ_IW": max(f.sz_iw() for f in functions),
-        "SZ_W": max(f.sz_w() for f in functions),
-        **sizes,
-    }
-    parts = [generate(functions, name), "".join(f"#define {k} {v}\n" for k, v in sizes.items())]
-    parts += [(_TEMPLATES / "rk_common.c.in").read_text(), extra]
-    body = (_TEMPLATES / driver).read_text()
-    for tab in TABLEAUS.values():
-        parts += [render_method(tab), Template(body).substitute(M=tab.name)]
-    return "\n".join(parts)
-
-
 def _ptr(a: np.ndarray) -> ctypes._Pointer:
     return a.ctypes.data_as(_DBL)
-
-
-def _peaks(pk: np.ndarray, names: tuple[str, ...], points: int) -> Peaks:
-    n = len(names)
-    return Peaks(names, pk[:n].copy(), pk[n : 2 * n].copy(), pk[2 * n : 3 * n].copy(), pk[3 * n :].copy(), points)
-
-
-def _stats(st: np.ndarray) -> StepStats:
-    v = dict(zip(_ST, st.tolist(), strict=True))
-    return StepStats(
-        accepted=int(v["accepted"]),
-        rejected=int(v["rejected"]),
-        rhs_evaluations=int(v["rhs"]),
-        output_evaluations=int(v["out"]),
-        min_step=v["hmin"],
-        max_step=v["hmax"],
-        stiff_steps=int(v["stiff"]),
-        restarts=int(v["restarts"]),
-        controller_evaluations=int(v["ctrl"]),
-        t_end=v["t_end"],
-    )
 
 
 class _Engine:
@@ -405,7 +179,9 @@ class _Engine:
     def __init__(self, method: str, peak_points: int) -> None:
         self.tableau = check_method(method)
         if not (isinstance(peak_points, int) and 0 <= peak_points <= 64):
-            raise IntegratorError(f"peak_points: must be an integer in [0, 64], got {peak_points!r}; default {PEAK_POINTS}")
+            raise IntegratorError(
+                f"peak_points: must be an integer in [0, 64], got {peak_points!r}; default {PEAK_POINTS}"
+            )
         self.peak_points = peak_points
         self._lib: ctypes.CDLL | None = None
 
@@ -421,7 +197,7 @@ class _Engine:
         """The compiled library of this model, every method in it (built once, cached on disk by content)."""
         if self._lib is None:
             fns, sizes, name, extra = self._functions()
-            self._lib = build_library(_render(fns, name, sizes, self._driver, extra), name)
+            self._lib = build_library(render_source(fns, name, sizes, self._driver, extra), name)
         return self._lib
 
     def _entry_point(self):
@@ -540,25 +316,25 @@ class AdaptiveLoop(_Engine):
         W = np.full((n_log + 1, self.nw), np.nan)
         Y = np.full((n_log + 1, self.ny), np.nan)
         pk = np.zeros(4 * self.ny + 1)
-        st = np.zeros(len(_ST))
+        st = np.zeros(len(STAT_SLOTS))
         f = self._entry_point()
         code = f(
             *(_ptr(w0), _ptr(p), ctypes.c_long(nd), _ptr(dist), ctypes.c_long(n_log), ctypes.c_double(log_period)),
             *(_ptr(settings), _ptr(atol_v), ctypes.c_long(max_steps), ctypes.c_int(self.peak_points)),
             *(_ptr(W), _ptr(Y), _ptr(pk), _ptr(st)),
         )
-        stats = _stats(st)
+        stats = stats_from(st)
         return AdaptiveResult(
             time=np.arange(n_log + 1) * log_period,
             states=W,
             outputs=Y,
-            peaks=_peaks(pk[: 4 * self.ny], self.output_names, self.peak_points),
+            peaks=peaks_from(pk[: 4 * self.ny], self.output_names, self.peak_points),
             stats=stats,
             status=STATUS[code],
             method=self.method,
             rtol=float(rtol),
             atol=atol_v,
-            n_logged=int(st[_ST.index("logged")]),
+            n_logged=int(st[STAT_SLOTS.index("logged")]),
         )
 
 
@@ -680,7 +456,9 @@ class SampledLoop(_Engine):
             raise IntegratorError(f"ts: must be > 0 and finite (s), got {ts!r}")
         m = round(log_period / ts)
         if m < 1 or abs(m * ts - log_period) > 1e-9 * log_period:
-            raise IntegratorError(f"log_period: {log_period:g} s must be a whole number of controller periods ts = {ts:g} s")
+            raise IntegratorError(
+                f"log_period: {log_period:g} s must be a whole number of controller periods ts = {ts:g} s"
+            )
         p = np.asarray(p, dtype=float).ravel()
         nd = self.np - p.size
         if nd < 0:
@@ -695,7 +473,7 @@ class SampledLoop(_Engine):
         Y = np.full((n_log + 1, self.ny), np.nan)
         C = np.full((n_log + 1, self.nco), np.nan)
         pk, cpk = np.zeros(4 * self.ny + 1), np.zeros(4 * self.nco + 1)
-        st = np.zeros(len(_ST))
+        st = np.zeros(len(STAT_SLOTS))
         f = self._entry_point()
         code = f(
             *(_ptr(x0), _ptr(z0), _ptr(p), ctypes.c_long(nd), _ptr(pc), _ptr(dist)),
@@ -707,15 +485,15 @@ class SampledLoop(_Engine):
             time=np.arange(n_log + 1) * log_period,
             states=W,
             outputs=Y,
-            peaks=_peaks(pk[: 4 * self.ny], self.output_names, self.peak_points),
-            stats=_stats(st),
+            peaks=peaks_from(pk[: 4 * self.ny], self.output_names, self.peak_points),
+            stats=stats_from(st),
             status=STATUS[code],
             method=self.method,
             rtol=float(rtol),
             atol=atol_v,
-            n_logged=int(st[_ST.index("logged")]),
+            n_logged=int(st[STAT_SLOTS.index("logged")]),
             controller_state=Z,
             controller_outputs=C,
-            controller_peaks=_peaks(cpk[: 4 * self.nco], self.controller_names, 0),
+            controller_peaks=peaks_from(cpk[: 4 * self.nco], self.controller_names, 0),
             ts=log_period / m,
         )

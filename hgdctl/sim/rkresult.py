@@ -1,0 +1,183 @@
+"""[5] Results of the adaptive integrator (`integrators`): logs, true peaks, step statistics, status."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: C return codes -> `AdaptiveResult.status`.
+STATUS = {0: "ok", 1: "non-finite", 2: "step-underflow", 3: "max-steps"}
+_STATUS_TEXT = {
+    "ok": "finished",
+    "non-finite": "a state or output became NaN or Inf",
+    "step-underflow": "the step size fell below 10 machine epsilons of t",
+    "max-steps": "max_steps attempted steps reached before the end",
+}
+#: Slots of the C stats array (templates/rk_common.c.in, enum ST_*).
+STAT_SLOTS = (
+    "accepted",
+    "rejected",
+    "rhs",
+    "out",
+    "hmin",
+    "hmax",
+    "stiff",
+    "restarts",
+    "t_end",
+    "logged",
+    "hmin_all",
+    "ctrl",
+)
+
+
+@dataclass(frozen=True)
+class StepStats:
+    """What the integrator did in one run."""
+
+    accepted: int
+    """Accepted steps."""
+    rejected: int
+    """Rejected step attempts (error estimate above tolerance, or a non-finite stage)."""
+    rhs_evaluations: int
+    """Right-hand-side evaluations, including restarts and the initial-step estimate."""
+    output_evaluations: int
+    """Output evaluations (log instants and peak points)."""
+    min_step: float
+    """Smallest accepted step (s), not counting steps shortened to land on a restart or the end."""
+    max_step: float
+    """Largest accepted step (s)."""
+    stiff_steps: int
+    """Accepted steps whose estimated h |lambda| exceeds STIFF_FRACTION of the stability limit."""
+    restarts: int
+    """Restarts (first stage recomputed): disturbance changes, or samples of a sampled-data loop."""
+    controller_evaluations: int
+    """Controller samples evaluated (sampled-data loop; 0 for a continuous one)."""
+    t_end: float
+    """Time reached (s): the horizon when the run is ok."""
+
+    @property
+    def rejected_fraction(self) -> float:
+        """Rejected / attempted steps."""
+        total = self.accepted + self.rejected
+        return self.rejected / total if total else 0.0
+
+    @property
+    def stiff_fraction(self) -> float:
+        """Stability-limited / accepted steps."""
+        return self.stiff_steps / self.accepted if self.accepted else 0.0
+
+
+@dataclass(frozen=True)
+class Peaks:
+    """True extrema of the outputs over a run (units of each output; times in s)."""
+
+    names: tuple[str, ...]
+    """Output names, one per column."""
+    maximum: np.ndarray
+    """Largest value of each output, shape (ny,)."""
+    minimum: np.ndarray
+    """Smallest value of each output, shape (ny,)."""
+    t_max: np.ndarray
+    """Time of the maximum (s), shape (ny,)."""
+    t_min: np.ndarray
+    """Time of the minimum (s), shape (ny,)."""
+    points_per_step: int
+    """Interior dense-output points per accepted step (besides its end); 0 for sampled controller outputs."""
+
+    def max_abs(self, name: str) -> float:
+        """max |output| over the run."""
+        i = self.names.index(name)
+        return float(max(abs(self.maximum[i]), abs(self.minimum[i])))
+
+    def max(self, name: str) -> float:
+        """Largest value of one output."""
+        return float(self.maximum[self.names.index(name)])
+
+    def min(self, name: str) -> float:
+        """Smallest value of one output."""
+        return float(self.minimum[self.names.index(name)])
+
+
+@dataclass(frozen=True)
+class AdaptiveResult:
+    """One adaptive run: logs at the log instants, true peaks, step statistics.
+
+    Rows after `n_logged` are NaN when the run stopped early (`ok` is False).
+    """
+
+    time: np.ndarray
+    """Log instants k log_period (s), shape (n_log + 1,)."""
+    states: np.ndarray
+    """State at the log instants (units of the model), shape (n_log + 1, nw)."""
+    outputs: np.ndarray
+    """Outputs at the log instants, shape (n_log + 1, ny); names in `peaks.names`."""
+    peaks: Peaks
+    """True extrema of the outputs."""
+    stats: StepStats
+    """Steps, rejections, evaluations."""
+    status: str
+    """``ok``, ``non-finite``, ``step-underflow`` or ``max-steps``."""
+    method: str
+    """Tableau name."""
+    rtol: float
+    """Relative tolerance used."""
+    atol: np.ndarray
+    """Absolute tolerance per state used."""
+    n_logged: int
+    """Valid rows of `states` and `outputs`."""
+
+    @property
+    def ok(self) -> bool:
+        """True when the run reached the end with every value finite."""
+        return self.status == "ok"
+
+    @property
+    def message(self) -> str:
+        """One line saying how the run ended."""
+        return f"{self.status}: {_STATUS_TEXT[self.status]} (t = {self.stats.t_end:.6g} s)"
+
+    def output(self, name: str) -> np.ndarray:
+        """One output at the log instants."""
+        return self.outputs[:, self.peaks.names.index(name)]
+
+
+@dataclass(frozen=True)
+class SampledResult(AdaptiveResult):
+    """One adaptive sampled-data run: `AdaptiveResult` plus the controller's samples."""
+
+    controller_state: np.ndarray
+    """Controller state z at the log instants (before that sample's update), shape (n_log + 1, nz)."""
+    controller_outputs: np.ndarray
+    """Every controller output at the log instants, flattened, shape (n_log + 1, nco); names in `controller_peaks`."""
+    controller_peaks: Peaks
+    """Extrema of the controller outputs over every sample."""
+    ts: float
+    """Controller period (s)."""
+
+    def controller_output(self, name: str) -> np.ndarray:
+        """One controller output at the log instants."""
+        return self.controller_outputs[:, self.controller_peaks.names.index(name)]
+
+
+def peaks_from(pk: np.ndarray, names: tuple[str, ...], points: int) -> Peaks:
+    """Peaks from the C array [max, min, t_max, t_min] (4 ny)."""
+    n = len(names)
+    return Peaks(names, pk[:n].copy(), pk[n : 2 * n].copy(), pk[2 * n : 3 * n].copy(), pk[3 * n :].copy(), points)
+
+
+def stats_from(st: np.ndarray) -> StepStats:
+    """Step statistics from the C stats array (`STAT_SLOTS`)."""
+    v = dict(zip(STAT_SLOTS, st.tolist(), strict=True))
+    return StepStats(
+        accepted=int(v["accepted"]),
+        rejected=int(v["rejected"]),
+        rhs_evaluations=int(v["rhs"]),
+        output_evaluations=int(v["out"]),
+        min_step=v["hmin"],
+        max_step=v["hmax"],
+        stiff_steps=int(v["stiff"]),
+        restarts=int(v["restarts"]),
+        controller_evaluations=int(v["ctrl"]),
+        t_end=v["t_end"],
+    )
