@@ -12,9 +12,12 @@ One run is one C call: the state is logged at n_log + 1 equally spaced instants 
 output (steps are never shortened to hit a log instant), a piecewise-constant disturbance
 (one value per log interval, the last entries of p) restarts the integrator only where it
 changes, and the outputs' **true peaks** (max and min) are taken over every accepted step's
-end and `PEAK_POINTS` equally spaced interior points of its dense output, independent of the
-log period. Sizes are read from the CasADi Functions. A run that stops early (non-finite
-value, step-size underflow, max_steps) says so in `status` and is never ``ok``.
+end and `PEAK_POINTS` equally spaced interior points of its dense output (theta = i / 5), a new
+interior extremum being refined by up to 4 parabolic steps on the dense output; they do not
+depend on the log period. Sizes are read from the CasADi Functions. A run that stops early
+(non-finite value, step-size underflow, max_steps) says so in `status` and is never ``ok``.
+`StepStats.stiff_steps` counts the steps limited by stability rather than accuracy (Hairer's
+estimate of h |lambda| from the last two stages, against the method's real-axis limit).
 
 The rhs is autonomous in w (no time input): a time-varying term needs t as a state (t' = 1).
 """
