@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from numbers import Integral, Real
 
 import casadi as ca
 import numpy as np
@@ -70,7 +71,7 @@ def check_method(method: str) -> Tableau:
 
 def check_tolerances(rtol: float, atol: float | np.ndarray, nw: int) -> np.ndarray:
     """Validate rtol in [RTOL_MIN, 1) and atol >= 0 (scalar or one per state); return atol per state."""
-    if not (isinstance(rtol, int | float) and 0.0 < rtol < 1.0):
+    if not (isinstance(rtol, Real) and 0.0 < rtol < 1.0):
         raise IntegratorError(f"rtol: must be in (0, 1), got {rtol!r}; use e.g. rtol=1e-6")
     if rtol < RTOL_MIN:
         raise IntegratorError(f"rtol: {rtol:g} is below 100 machine epsilons; use rtol >= {RTOL_MIN:.1e}")
@@ -87,7 +88,7 @@ def check_tolerances(rtol: float, atol: float | np.ndarray, nw: int) -> np.ndarr
 def _check_positive(name: str, value: float | None, allow_inf: bool, hint: str) -> float:
     if value is None:
         return 0.0
-    ok = isinstance(value, int | float) and value > 0 and (allow_inf or math.isfinite(value))
+    ok = isinstance(value, Real) and value > 0 and (allow_inf or math.isfinite(value))
     if not ok:
         raise IntegratorError(f"{name}: must be > 0 (s){'' if allow_inf else ' and finite'}, got {value!r}; {hint}")
     return float(value)
@@ -97,15 +98,15 @@ def _settings(max_step, fixed_step, first_step, max_steps) -> tuple[np.ndarray, 
     hmax = _check_positive("max_step", max_step, True, "use math.inf for no limit")
     hfix = _check_positive("fixed_step", fixed_step, False, "omit it for adaptive steps")
     h0 = _check_positive("first_step", first_step, False, "omit it for Hairer's estimate")
-    if not (isinstance(max_steps, int | np.integer) and max_steps >= 1):
+    if not (isinstance(max_steps, Integral) and max_steps >= 1):
         raise IntegratorError(f"max_steps: must be an integer >= 1, got {max_steps!r}; use e.g. {DEFAULT_MAX_STEPS}")
     return np.array([0.0, hmax, hfix, h0]), int(max_steps)
 
 
 def _check_timing(n_log: int, log_period: float) -> None:
-    if not (isinstance(n_log, int | np.integer) and n_log >= 1):
+    if not (isinstance(n_log, Integral) and n_log >= 1):
         raise IntegratorError(f"n_log: must be an integer >= 1 (log intervals), got {n_log!r}")
-    if not (isinstance(log_period, int | float) and 0 < log_period < math.inf):
+    if not (isinstance(log_period, Real) and 0 < log_period < math.inf):
         raise IntegratorError(f"log_period: must be > 0 and finite (s), got {log_period!r}")
 
 
@@ -181,7 +182,7 @@ class _Engine:
 
     def __init__(self, method: str, peak_points: int) -> None:
         self.tableau = check_method(method)
-        if not (isinstance(peak_points, int) and 0 <= peak_points <= 64):
+        if not (isinstance(peak_points, Integral) and 0 <= peak_points <= 64):
             raise IntegratorError(
                 f"peak_points: must be an integer in [0, 64], got {peak_points!r}; default {PEAK_POINTS}"
             )
@@ -244,16 +245,16 @@ class AdaptiveLoop(_Engine):
     ) -> None:
         super().__init__(method, peak_points)
         self.rhs = _sx(rhs, "ad_rhs", "rhs", 2)
-        self.nw, self.np = self.rhs.numel_in(0), self.rhs.numel_in(1)
+        self.nw, self.npar = self.rhs.numel_in(0), self.rhs.numel_in(1)
         if self.rhs.n_out() != 1 or self.rhs.numel_out(0) != self.nw:
             raise IntegratorError(f"rhs: must return one output wdot of {self.nw} entries (the size of w)")
         if outputs is None:
             w, p = self.rhs.sx_in()
             outputs = ca.Function("ad_out", [w, p], [ca.SX(0, 1)])
         out = _sx(outputs, "ad_out", "outputs", 2)
-        if (out.numel_in(0), out.numel_in(1)) != (self.nw, self.np):
+        if (out.numel_in(0), out.numel_in(1)) != (self.nw, self.npar):
             raise IntegratorError(
-                f"outputs: inputs must be (w, p) of sizes ({self.nw}, {self.np}) like rhs, got "
+                f"outputs: inputs must be (w, p) of sizes ({self.nw}, {self.npar}) like rhs, got "
                 f"({out.numel_in(0)}, {out.numel_in(1)})"
             )
         self.output_names = _names(outputs)
@@ -261,7 +262,7 @@ class AdaptiveLoop(_Engine):
         self.ny = self.outputs.numel_out(0)
 
     def _functions(self) -> tuple[list[ca.Function], dict[str, int], str, str]:
-        return [self.rhs, self.outputs], {"NW": self.nw, "NQ": self.np, "NY": self.ny}, "hgdad", ""
+        return [self.rhs, self.outputs], {"NW": self.nw, "NQ": self.npar, "NY": self.ny}, "hgdad", ""
 
     def run(
         self,
@@ -308,9 +309,9 @@ class AdaptiveLoop(_Engine):
         w0 = _vector("w0", w0, self.nw)
         _check_timing(n_log, log_period)
         p = np.asarray(p, dtype=float).ravel()
-        nd = self.np - p.size
+        nd = self.npar - p.size
         if nd < 0:
-            raise IntegratorError(f"p: has {p.size} entries, the rhs's parameter input only {self.np}")
+            raise IntegratorError(f"p: has {p.size} entries, the rhs's parameter input only {self.npar}")
         p = _vector("p", p, p.size)
         dist = _disturbance(disturbance, nd, n_log)
         atol_v = check_tolerances(rtol, atol, self.nw)
@@ -373,7 +374,7 @@ class SampledLoop(_Engine):
     ) -> None:
         super().__init__(method, peak_points)
         f = _sx(plant, "ad_plant", "plant", 3)
-        self.nx, self.nu, self.np = f.numel_in(0), f.numel_in(1), f.numel_in(2)
+        self.nx, self.nu, self.npar = f.numel_in(0), f.numel_in(1), f.numel_in(2)
         if f.n_out() != 1 or f.numel_out(0) != self.nx:
             raise IntegratorError(f"plant: must return one output xdot of {self.nx} entries (the size of x)")
         ctrl = _sx(controller, "ad_ctrl", "controller", 3)
@@ -395,8 +396,8 @@ class SampledLoop(_Engine):
             yo, self.output_names = ca.SX(0, 1), ()
         else:
             out = _sx(outputs, "ad_y", "outputs", 3)
-            if (out.numel_in(0), out.numel_in(1), out.numel_in(2)) != (self.nx, self.nu, self.np):
-                raise IntegratorError(f"outputs: inputs must be (x, u, p) of sizes ({self.nx}, {self.nu}, {self.np})")
+            if (out.numel_in(0), out.numel_in(1), out.numel_in(2)) != (self.nx, self.nu, self.npar):
+                raise IntegratorError(f"outputs: inputs must be (x, u, p) of sizes ({self.nx}, {self.nu}, {self.npar})")
             yo = ca.vertcat(*[ca.vec(o) for o in out.call([x, u, p])])
             self.output_names = _names(outputs)
         self.outputs = ca.Function("ad_out", [x, ca.vertcat(p, u)], [yo])
@@ -410,7 +411,7 @@ class SampledLoop(_Engine):
             "  c->arg[0] = x;\n  c->arg[1] = z;\n  c->arg[2] = pc;\n"
             f"{res}  ad_ctrl(c->arg, c->res, c->iw, c->work, 0);\n}}\n"
         )
-        sizes = {"NW": self.nx, "NQ": self.np + self.nu, "NY": self.ny, "NU": self.nu, "NZ": self.nz}
+        sizes = {"NW": self.nx, "NQ": self.npar + self.nu, "NY": self.ny, "NU": self.nu, "NZ": self.nz}
         sizes |= {"NXC": self.nxc, "NCO": self.nco}
         return [self.rhs, self.outputs, self.controller], sizes, "hgdads", wrapper
 
@@ -455,7 +456,7 @@ class SampledLoop(_Engine):
         z0 = _vector("z0", z0, self.nz) if self.nz else np.zeros(1)
         pc = _vector("pc", pc, self.npc) if self.npc else np.zeros(1)
         _check_timing(n_log, log_period)
-        if not (isinstance(ts, int | float) and 0 < ts < math.inf):
+        if not (isinstance(ts, Real) and 0 < ts < math.inf):
             raise IntegratorError(f"ts: must be > 0 and finite (s), got {ts!r}")
         m = round(log_period / ts)
         if m < 1 or abs(m * ts - log_period) > 1e-9 * log_period:
@@ -463,9 +464,9 @@ class SampledLoop(_Engine):
                 f"log_period: {log_period:g} s must be a whole number of controller periods ts = {ts:g} s"
             )
         p = np.asarray(p, dtype=float).ravel()
-        nd = self.np - p.size
+        nd = self.npar - p.size
         if nd < 0:
-            raise IntegratorError(f"p: has {p.size} entries, the plant's parameter input only {self.np}")
+            raise IntegratorError(f"p: has {p.size} entries, the plant's parameter input only {self.npar}")
         p = _vector("p", p, p.size) if p.size else np.zeros(1)
         dist = _disturbance(disturbance, nd, n_log)
         atol_v = check_tolerances(rtol, atol, self.nx)
