@@ -143,6 +143,12 @@ def test_true_peak_between_log_samples_and_independent_of_log_period() -> None:
     assert abs(fine.peaks.max("x") - coarse.peaks.max("x")) < 1e-12
 
 
+def test_max_step_bounds_every_step() -> None:
+    r = _oscillator().run([0.0, 1.0], [5.0], None, 10, 0.37, max_step=1e-3)
+    assert r.ok and r.stats.max_step <= 1.01e-3  # the last step of a segment may stretch by 1 % to land on its end
+    assert r.stats.accepted >= 3.7 / 1.01e-3
+
+
 def test_limits_end_with_a_status_that_is_not_ok() -> None:
     loop = _oscillator()
     r = loop.run([0.0, 1.0], [5.0], None, 10, 0.37, max_steps=10)
