@@ -231,3 +231,49 @@ def test_tune_that_cannot_meet_the_limit_is_exit_2(capsys, tmp_path: Path) -> No
     err = capsys.readouterr().err
     assert rc == 2 and "cannot meet u_max = 0.001 V" in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_drive_48v_regulates_within_its_limit_and_the_readme_shows_its_run(capsys) -> None:
+    d = load_design(DESIGNS / "drive-48v.toml")
+    r = hgdctl.simulate(d)
+    m = hgdctl.metrics(r)
+    assert r.status == "ok" and m.settling_time < d.simulation.horizon
+    assert m.max_abs_u <= 48.0 and m.max_abs_u_cmd <= 48.0 * (1 + 0.01)  # tuned for 48 V within 1 %
+    assert main(["simulate", str(DESIGNS / "drive-48v.toml")]) == 0
+    printed = capsys.readouterr().out.strip()
+    readme = (DESIGNS.parent / "README.md").read_text()
+    assert printed in readme  # the README's block is regenerated output, not typed
+
+
+def test_drive_48v_campaign_stays_within_its_limits(tmp_path: Path) -> None:
+    from hgdctl.config.campaigning import campaign
+
+    s = campaign(load_design(DESIGNS / "drive-48v.toml"), 8, seed=1, out=tmp_path / "mc", workers=1, progress=False)
+    assert s["fractions"]["any"] == 0.0 and s["statistics"]["max_abs_u"]["max"] <= 48.0
+
+
+def test_five_state_drive_through_simulate_verify_export_and_montecarlo(tmp_path: Path) -> None:
+    """The armature current as a fifth state flows through every stage (dimensions from the model)."""
+    from hgdctl.config.campaigning import campaign
+    from hgdctl.config.exporting import sil_check
+
+    over = [
+        "plant.inductance=1e-3",
+        "simulation.x0=[0.0, 0.0, 1e-3, 0.0, 0.0]",
+        "nominal.Q=[1.0, 1.0, 1e8, 1e4, 1.0]",
+        "simulation.horizon=0.05",
+        "montecarlo.x0_spread=[]",
+        "verify.radius=1e-3",
+    ]
+    d = load_design(DESIGNS / "drive-48v.toml", over)
+    r = hgdctl.simulate(d)
+    assert r.status == "ok" and r.states.shape[0] == 5 and hgdctl.metrics(r).max_abs_u <= 48.0
+    rep = verify(d)
+    assert rep.bounds.beta1.value == pytest.approx(np.linalg.norm(closed_loop(d).nominal.K), rel=1e-12)
+    sil = sil_check(d, tmp_path / "c")
+    assert "#define DRIVE_48V_NX 5" in (tmp_path / "c" / "drive_48v.h").read_text()
+    assert sil.status == "ok" and sil.rel_u <= 1e-9 and sil.rel_x <= 1e-9, sil.summary()
+    s = campaign(d, 4, seed=2, out=tmp_path / "mc", workers=1, progress=False)
+    assert s["runs"] == 4
+    header = (tmp_path / "mc" / "runs.csv").read_text().splitlines()[0]
+    assert "x0_i" in header and "row_scale_5" in header

@@ -366,7 +366,9 @@ def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]
     return b, out
 
 
-def command_condition(u_max: float, bounds: Bounds, k: Gains, s_bound: float, R: float, K: np.ndarray) -> Condition:
+def command_condition(
+    u_max: float, beta0: float, beta1: float, k: Gains, s_bound: float, R: float, K: np.ndarray
+) -> Condition:
     """(U): the law's command stays within the amplifier's voltage limit over ||x|| <= R.
 
     With |u0| <= beta0 + beta1 ||x|| (A3), b(x) >= sigma and |phi| <= 1, while the trajectory is in the
@@ -374,7 +376,7 @@ def command_condition(u_max: float, bounds: Bounds, k: Gains, s_bound: float, R:
     [(lambda0 + lambda1 r) s_bound + eta0 + eta1 r] / sigma, linear in r = ||x||, so the region where
     the command stays within u_max is r <= r_U, in closed form.
     """
-    b0, b1 = bounds.beta0.value, bounds.beta1.value
+    b0, b1 = beta0, beta1
     c0 = b0 + (k.lambda0 * s_bound + k.eta0) / k.sigma
     c1 = b1 + (k.lambda1 * s_bound + k.eta1) / k.sigma
     r_u = (u_max - c0) / c1 if c1 > 0 else (math.inf if c0 <= u_max else -math.inf)
@@ -502,33 +504,29 @@ def _verify(
     zero = np.zeros(n)
     A, g, dA, dg = (np.array(v) for v in lin(zero, np.zeros(plant.m), np.zeros(plant.nd), pp))
     K = -np.array(ca.Function("K", [ctrl.x, ctrl.params.sym], [ca.jacobian(ctrl.terms.u0, ctrl.x)])(zero, pc))
+    limit_notes: list[str] = []
+    amp = getattr(ctrl, "amplifier", None)
+    cond_u = None
+    if amp is not None and amp.u_max > 0:
+        s_bound = 0.0 if getattr(ctrl.law, "switching", "tanh") == "sign" else float(getattr(ctrl.law, "epsilon", 0.0))
+        cond_u = command_condition(amp.u_max, 0.0, float(np.linalg.norm(K)), gains, s_bound, region.radius, K.ravel())
+        r_u = cond_u.quantities["r_U"]
+        if 0 < r_u < region.radius:
+            # The unsaturated reaching analysis applies only where the command stays within the limit.
+            region = Region("radius", r_u, (), f"limit region of (U), within {region.source}")
+            limit_notes.append(
+                f"(U): the command reaches u_max = {amp.u_max:g} V beyond ||x|| = {r_u:.6g}; the other conditions "
+                "and the bounds are taken over that smaller region"
+            )
+    elif amp is not None:
+        limit_notes.append("(U) not checked: the current limit's voltage band depends on the motor speed")
     xi0_value, xi0_method = plant.nonlinear_bound(state_limits(region, n), region.radius, region.kind == "box")
     model = Model(A=A, g=g.ravel(), dA=dA, dg=dg.ravel(), K=K.ravel(), xi0=Bound(xi0_value, xi0_method))
     if not math.isfinite(model.xi0.value):
         raise VerifyError(f"{source}: verify: xi0 is not finite over ||x|| <= {region.radius:g}; reduce the region")
     bounds, conds = check(model, gains, region.radius)
-    limit_notes: list[str] = []
-    amp = getattr(ctrl, "amplifier", None)
-    if amp is not None and amp.u_max > 0:
-        s_bound = 0.0 if getattr(ctrl.law, "switching", "tanh") == "sign" else float(getattr(ctrl.law, "epsilon", 0.0))
-        cond_u = command_condition(amp.u_max, bounds, gains, s_bound, region.radius, model.K)
-        r_u = cond_u.quantities["r_U"]
-        if 0 < r_u < region.radius:
-            # The unsaturated reaching analysis applies only where the command stays within the limit.
-            region = Region(
-                region.kind if region.kind == "radius" else "radius",
-                r_u,
-                (),
-                f"limit region of (U), within {region.source}",
-            )
-            bounds, conds = check(model, gains, r_u)
-            limit_notes.append(
-                f"(U): the command reaches u_max = {amp.u_max:g} V beyond ||x|| = {r_u:.6g}; the other conditions are "
-                "checked over that smaller region"
-            )
+    if cond_u is not None:
         conds.append(cond_u)
-    elif amp is not None:
-        limit_notes.append("(U) not checked: the current limit's voltage band depends on the motor speed")
     for b in asdict(bounds).values():
         if not math.isfinite(b["value"]):
             raise VerifyError(f"{source}: a bound is not finite ({b['method']}); reduce the region")

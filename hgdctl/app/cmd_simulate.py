@@ -32,7 +32,13 @@ def run(args: argparse.Namespace) -> int:
     design = load_design(args.design, args.overrides)
     result = simulate(design, dt=args.dt)
     m = metrics(result)
-    print(f"{design.name}: {result.status}, dt = {result.dt:.3g} s, ts = {result.ts:g} s")
+    status = f"{design.name}: {result.status}, dt = {result.dt:.3g} s, ts = {result.ts:g} s"
+    if m.saturated_fraction > 0.5:
+        status += (
+            f"; saturated {m.saturated_fraction:.0%} of the horizon (the amplifier limit, not the law, shapes the "
+            f"response: the command peaks at {m.max_abs_u_cmd:.4g} V)"
+        )
+    print(status)
     print(format_table({design.name: m}, log_period=m.log_period))
     if args.json:
         payload = {k: getattr(m, k) for k in KEYS}

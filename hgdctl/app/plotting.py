@@ -113,6 +113,28 @@ def overlay_figure(
             short, label = SIGNALS[sig]
             for i, (name, r) in enumerate(results.items()):
                 ax.plot(r.time, getattr(r, sig), label=name, **line_style(i))
+                if sig == "u" and r.u_cmd is not None and not np.array_equal(r.u_cmd, r.u):
+                    # The law's command beside the voltage applied, and the amplifier's limit.
+                    style = dict(line_style(i), alpha=0.45, linewidth=0.8)
+                    ax.plot(r.time, r.u_cmd, label=f"{name}: command u_cmd", **style)
+            limits = {r.u_max for r in results.values() if sig == "u" and r.u_max > 0}
+            for lim in sorted(limits):
+                for sign in (1, -1):
+                    ax.axhline(sign * lim, color="0.4", linewidth=0.7, linestyle=":")
+            if limits:
+                lo = min(limits)
+                cmd_peak = max(float(np.max(np.abs(r.u_cmd))) for r in results.values() if r.u_cmd is not None)
+                if cmd_peak > 4 * lo:  # keep the applied voltage readable; the command's range is in the legend
+                    ax.set_ylim(-1.6 * max(limits), 1.6 * max(limits))
+                    ax.text(
+                        0.99,
+                        0.02,
+                        f"limit ±{lo:g} V; command peaks at {cmd_peak:.3g} V",
+                        transform=ax.transAxes,
+                        ha="right",
+                        va="bottom",
+                        fontsize=7,
+                    )
             ax.set_ylabel(label)
             number = (figure_numbers or {}).get(sig)
             ax.set_title(f"{short}(t)" + (f" (cf. paper Fig. {number})" if number else ""), loc="left")

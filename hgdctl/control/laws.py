@@ -1,5 +1,8 @@
 """The sliding-mode laws, one class each behind one interface.
 
+The laws' fields have no defaults: the defaults of a design are those of `ControllerSpec`
+(``hgdctl.control.spec``), written once; a law built in code states every gain.
+
 A law adds its gains to the controller's parameter set and returns its expressions
 (`LawTerms`) in the controller's symbols: u = u0 + u1, the sliding variable s, the
 surface integral's derivative and its sampled-data update, z(0), b(x). With phi the
@@ -138,15 +141,15 @@ class Smc(Law):
 
     kind: ClassVar[str] = "smc"
     structural: ClassVar[tuple[str, ...]] = ("switching",)
-    C: tuple[float, ...] = ()
+    C: tuple[float, ...]
     """Surface row C (the paper's C of mu = C x)."""
-    smc_k: float = 5.0
+    smc_k: float
     """Reaching rate k (1/s)."""
-    smc_eta: float = 4.0
+    smc_eta: float
     """Switching gain eta (units of s per second)."""
-    switching: str = "tanh"
+    switching: str
     """phi(s): ``sign``, ``sat`` or ``tanh``."""
-    epsilon: float = 1.0
+    epsilon: float
     """Boundary-layer width of ``sat``/``tanh`` (units of s)."""
 
     def build(self, ctx: LawContext) -> LawTerms:
@@ -170,11 +173,11 @@ class Ismc(Law):
 
     kind: ClassVar[str] = "ismc"
     structural: ClassVar[tuple[str, ...]] = ("switching", "integration")
-    ismc_rho: float = 4.0
+    ismc_rho: float
     """Switching gain rho in u1 = -(GB)^-1 rho phi(s) (V)."""
-    switching: str = "tanh"
-    epsilon: float = 1.0
-    integration: str = "exact"
+    switching: str
+    epsilon: float
+    integration: str
     """Sampled-data surface integral: ``exact`` nominal prediction or ``euler``."""
 
     def build(self, ctx: LawContext) -> LawTerms:
@@ -203,17 +206,17 @@ class Qismc(Law):
 
     kind: ClassVar[str] = "qismc"
     structural: ClassVar[tuple[str, ...]] = ("switching", "integration")
-    sigma: float = 1.0
+    sigma: float
     """sigma > 0 of b(x), (19)."""
-    zeta0: float = 0.0
-    zeta1: float = 0.0
-    lambda0: float = 60.0
-    lambda1: float = 0.0
-    eta0: float = 4.0
-    eta1: float = 1.0
-    switching: str = "tanh"
-    epsilon: float = 1.0
-    integration: str = "exact"
+    zeta0: float
+    zeta1: float
+    lambda0: float
+    lambda1: float
+    eta0: float
+    eta1: float
+    switching: str
+    epsilon: float
+    integration: str
 
     def build(self, ctx: LawContext) -> LawTerms:
         ps, m, x, z = ctx.params, ctx.model, ctx.x, ctx.z
