@@ -37,8 +37,10 @@ display(panel.widget)
 
 # %% [markdown]
 # ## The same, from code
-# The panel's callbacks are plain methods; here three variants are evaluated directly and
-# compared. The mu law always has the eigenvalue -k (C is a left eigenvector of A - B K).
+# The panel's callbacks are plain methods; here four variants are evaluated directly and
+# compared. The mu law always has the eigenvalue -k (C is a left eigenvector of A - B K). The
+# H-infinity u0 (`method = "hinf"`) attenuates a disturbance entering along the design's
+# Delta A, Delta B directions; gamma = 0 designs at 1.01 gamma_opt.
 
 # %%
 comparison = Comparison()
@@ -46,11 +48,13 @@ for label, variant in [
     ("mu, k = 5 (paper)", mu_variant(5.0)),
     ("place", place_variant([-300 + 5000j, -300 - 5000j, -2400, -60])),
     ("lqr", lqr_variant([1.0, 1.0, 1e6, 1.0], 1e-6)),
+    ("hinf", {**lqr_variant([1.0, 1.0, 1e6, 1.0], 1e-6), "method": "hinf", "gamma": 0.0}),
 ]:
     ex = explorer.evaluate(variant, label=label)
     comparison.add(ex)
     eig = ", ".join(f"{z:.4g}" for z in ex.eigenvalues)
-    display(Markdown(f"**{label}**: eigenvalues {eig} (1/s); evaluated in {ex.elapsed * 1e3:.0f} ms"))
+    gamma = f"; gamma = {ex.nominal.gamma:.4g} (gamma_opt {ex.nominal.gamma_opt:.4g})" if ex.nominal.gamma else ""
+    display(Markdown(f"**{label}**: eigenvalues {eig} (1/s){gamma}; evaluated in {ex.elapsed * 1e3:.0f} ms"))
 display(Markdown(comparison.table()))
 display(Image(plotting.png_bytes(comparison.figure(("e", "u")))))
 display(Image(plotting.png_bytes(comparison.pole_figure())))

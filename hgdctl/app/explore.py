@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from hgdctl.app import plotting
-from hgdctl.config.build import closed_loop, make_law
+from hgdctl.config.build import closed_loop, make_law, nominal_spec
 from hgdctl.config.design import Design, load_design
 from hgdctl.control.nominal import NominalDesign, design_nominal
 from hgdctl.core.output import atomic_write, json_text
@@ -194,7 +194,7 @@ class Explorer:
         t0 = time.perf_counter()
         design = self.variant(nominal, controller)
         loop = self._loop_for(design)
-        nom = design_nominal(design.nominal, loop.plant.nominal_ss(), design.source)
+        nom = design_nominal(nominal_spec(design, loop.plant), loop.plant.nominal_ss(), design.source)
         # The variant's runtime values: K of u0 and the law's own gains (the names its parameter set declares).
         gains = {k: np.asarray(v, dtype=float) for k, v in make_law(design).gains().items()}
         p = loop.parameters_with(controller={"K": nom.K.ravel(), **gains})
@@ -237,7 +237,9 @@ def describe(design: Design) -> str:
         im = n.poles_im or (0.0,) * len(n.poles)
         u0 = "place " + ", ".join(fmt_complex(complex(r, i)) for r, i in zip(n.poles, im, strict=True) if i >= 0)
     else:
-        u0 = "lqr Q=[" + (", ".join(f"{q:.3g}" for q in n.Q) or "I") + f"] R={n.R:.3g}"
+        u0 = f"{n.method} Q=[" + (", ".join(f"{q:.3g}" for q in n.Q) or "I") + f"] R={n.R:.3g}"
+        if n.method == "hinf":
+            u0 += f" gamma={n.gamma:.3g}" if n.gamma else " gamma=opt"
     return f"{design.controller.kind}, {u0}"
 
 

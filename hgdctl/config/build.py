@@ -12,12 +12,15 @@ import dataclasses
 from dataclasses import dataclass
 
 import control
+import numpy as np
 
 from hgdctl.config.choices import LAWS
 from hgdctl.config.design import Design
 from hgdctl.control.controller import Controller
 from hgdctl.control.laws import Law, Smc
 from hgdctl.control.nominal import NominalDesign, design_nominal
+from hgdctl.control.spec import NominalSpec
+from hgdctl.model.base import PlantModel
 from hgdctl.model.plant import HarmonicDrive
 from hgdctl.sim.closedloop import ClosedLoop
 from hgdctl.sim.result import SimResult
@@ -48,6 +51,23 @@ def make_plant(design: Design) -> HarmonicDrive:
     return HarmonicDrive(design.plant)
 
 
+def nominal_spec(design: Design, plant: PlantModel) -> NominalSpec:
+    """The design's `NominalSpec`, with H-infinity's default disturbance directions filled in from Delta A, Delta B.
+
+    Row i of B_w is uncertainty_scale r_i ||A_i|| + uncertainty_b_scale |B_i|: the largest size of the
+    mismatched uncertainty (15) in that row per unit ||x|| and per volt.
+    """
+    n = design.nominal
+    if n.method != "hinf" or n.hinf_bw:
+        return n
+    p = design.plant
+    rows = np.array(p.uncertainty_rows or (1.0,) * plant.n)
+    bw = p.uncertainty_scale * rows * np.linalg.norm(plant.A, axis=1) + p.uncertainty_b_scale * np.abs(plant.B).sum(
+        axis=1
+    )
+    return dataclasses.replace(n, hinf_bw=tuple(float(v) for v in bw))
+
+
 def nominal_model(design: Design) -> control.StateSpace:
     """Return the nominal linear model (A, B) of the design's plant, with output e (rad), as a `control.StateSpace`."""
     return make_plant(design).nominal_ss()
@@ -56,7 +76,7 @@ def nominal_model(design: Design) -> control.StateSpace:
 def build(design: Design, ts: float | None = None) -> Parts:
     """Return the design's plant, nominal design, law and controller (period ``ts``, default the design's)."""
     plant = make_plant(design)
-    nominal = design_nominal(design.nominal, plant.nominal_ss(), design.source)
+    nominal = design_nominal(nominal_spec(design, plant), plant.nominal_ss(), design.source)
     law = make_law(design)
     period = design.simulation.ts if ts is None else ts
     controller = Controller(

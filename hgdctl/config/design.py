@@ -228,7 +228,15 @@ def validate(d: Design) -> None:
     if n.method == "place":
         _need(len(n.poles) == nx, src, "nominal.poles", f"place needs {nx} poles (real parts)")
         _need(len(n.poles_im) in (0, nx), src, "nominal.poles_im", f"expected {nx} imaginary parts or none")
-    if n.method == "lqr":
+    if n.method == "hinf":
+        _need(
+            len(n.hinf_bw) in (0, nx) and min(n.hinf_bw, default=0) >= 0 and (not n.hinf_bw or max(n.hinf_bw) > 0),
+            src,
+            "nominal.hinf_bw",
+            f"expected {nx} non-negative gains, not all 0 (or [] for the Delta A, Delta B directions)",
+        )
+        _need(n.gamma >= 0, src, "nominal.gamma", "must be >= 0; 0 takes the optimum")
+    if n.method in ("lqr", "hinf"):
         _need(
             len(n.Q) in (0, nx) and min(n.Q, default=0) >= 0,
             src,

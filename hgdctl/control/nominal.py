@@ -1,13 +1,17 @@
 """[2] The nominal law u0 = -K x on the linear nominal (A, B), wrapping python-control.
 
 ``place`` wraps `control.place`, ``lqr`` wraps `control.lqr` (use them directly for
-more options); ``mu`` is the paper's equivalent-control law u0 = (CB)^-1 (-CAx + mu_dot)
+more options); ``hinf`` is the static H-infinity state feedback of x' = A x + B u + B_w w,
+z = [Q^1/2 x; R^1/2 u] from its Riccati equation (`control.care` with an indefinite weight; no
+slycot needed), gamma_opt by bisection; ``mu`` is the paper's equivalent-control law u0 = (CB)^-1 (-CAx + mu_dot)
 with mu = C x and mu_dot = -k mu, that is K = (CB)^-1 (CA + kC).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import control
 import numpy as np
@@ -37,6 +41,10 @@ class NominalDesign:
     """beta1 of Assumption 3 (V per unit ||x||): ||K||."""
     closed_loop: control.StateSpace
     """The nominal closed loop (A - B K, B, C_e, 0)."""
+    gamma: float = 0.0
+    """H-infinity: the attenuation level the gain was designed for (0 for other methods)."""
+    gamma_opt: float = 0.0
+    """H-infinity: the smallest achievable gamma, found by bisection (0 for other methods)."""
 
 
 def mu_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, k: float, source: str = "<design>") -> np.ndarray:
@@ -64,13 +72,92 @@ def _place(spec: NominalSpec, A: np.ndarray, B: np.ndarray, source: str) -> np.n
 
 
 def _lqr(spec: NominalSpec, A: np.ndarray, B: np.ndarray, source: str) -> np.ndarray:
-    Q = np.diag(spec.Q) if spec.Q else np.eye(A.shape[0])
-    K, _, _ = control.lqr(A, B, Q, spec.R * np.eye(B.shape[1]))
+    Q, R = _weights(spec, A, B)
+    K, _, _ = control.lqr(A, B, Q, R)
     return np.atleast_2d(K)
 
 
-#: Nominal design methods by name: (spec, A, B, source) -> K (m x n).
-NOMINAL_METHODS = {"mu": _mu, "place": _place, "lqr": _lqr}
+#: Relative width of the bisection bracket on gamma_opt at which it stops.
+GAMMA_RTOL = 1e-6
+#: gamma = 0 designs at this multiple of gamma_opt (at gamma_opt itself the Riccati solution is unbounded).
+GAMMA_MARGIN = 1.01
+
+
+def hinf_riccati(
+    A: np.ndarray, B: np.ndarray, Bw: np.ndarray, Q: np.ndarray, R: np.ndarray, gamma: float
+) -> np.ndarray | None:
+    """The stabilizing X >= 0 of A'X + XA + X (gamma^-2 Bw Bw' - B R^-1 B') X + Q = 0, or None when there is none.
+
+    Solved as a Riccati equation of the extended input [B, Bw / gamma] with the indefinite weight diag(R, -I)
+    (`control.care`); gamma is achievable exactly when X exists, is positive semidefinite, and
+    A + (gamma^-2 Bw Bw' - B R^-1 B') X is Hurwitz.
+    """
+    # Bw / gamma with the weight -I is the same equation, and keeps the extended weight well scaled at any gamma.
+    be = np.hstack([B, Bw / gamma])
+    re = np.block(
+        [
+            [R, np.zeros((R.shape[0], Bw.shape[1]))],
+            [np.zeros((Bw.shape[1], R.shape[0])), -np.eye(Bw.shape[1])],
+        ]
+    )
+    try:
+        X, _, _ = control.care(A, be, Q, re)
+    except (ValueError, np.linalg.LinAlgError, control.ControlArgument):
+        return None
+    X = np.asarray(X)
+    if not np.all(np.isfinite(X)) or np.min(np.linalg.eigvalsh(0.5 * (X + X.T))) < -1e-9 * max(1.0, np.abs(X).max()):
+        return None
+    acl = A + (Bw @ Bw.T / gamma**2 - B @ np.linalg.solve(R, B.T)) @ X
+    return X if np.max(np.linalg.eigvals(acl).real) < 0 else None
+
+
+def gamma_optimum(A: np.ndarray, B: np.ndarray, Bw: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
+    """The smallest achievable gamma of the static H-infinity state feedback, by bisection (to `GAMMA_RTOL`)."""
+    hi = 1.0
+    while hinf_riccati(A, B, Bw, Q, R, hi) is None:
+        hi *= 10.0
+        if hi > 1e30:
+            raise ValueError("no achievable gamma below 1e30")
+    lo = hi / 10.0
+    while lo > 1e-30 and hinf_riccati(A, B, Bw, Q, R, lo) is not None:
+        hi, lo = lo, lo / 10.0
+    while hi - lo > GAMMA_RTOL * hi:
+        mid = math.sqrt(lo * hi)
+        if hinf_riccati(A, B, Bw, Q, R, mid) is None:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def _weights(spec: NominalSpec, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    Q = np.diag(spec.Q) if spec.Q else np.eye(A.shape[0])
+    return Q, spec.R * np.eye(B.shape[1])
+
+
+def _hinf(spec: NominalSpec, A: np.ndarray, B: np.ndarray, source: str) -> tuple[np.ndarray, float, float]:
+    Q, R = _weights(spec, A, B)
+    bw = np.array(spec.hinf_bw) if spec.hinf_bw else np.ones(A.shape[0])
+    Bw = np.diag(bw)[:, np.abs(bw) > 0]
+    try:
+        g_opt = gamma_optimum(A, B, Bw, Q, R)
+    except ValueError as exc:
+        raise DesignError(source, "nominal.hinf_bw", f"H-infinity: {exc}") from None
+    gamma = spec.gamma or GAMMA_MARGIN * g_opt
+    if gamma < g_opt * (1 - 1e-9):
+        raise DesignError(
+            source,
+            "nominal.gamma",
+            f"{gamma:.6g} is below the optimum gamma_opt = {g_opt:.6g}; use gamma > gamma_opt or 0",
+        )
+    X = hinf_riccati(A, B, Bw, Q, R, gamma)
+    if X is None:
+        raise DesignError(source, "nominal.gamma", f"{gamma:.6g} is not achievable (gamma_opt = {g_opt:.6g})")
+    return np.linalg.solve(R, B.T @ X), gamma, g_opt
+
+
+#: Nominal design methods by name: (spec, A, B, source) -> K (m x n), or (K, gamma, gamma_opt) for ``hinf``.
+NOMINAL_METHODS = {"mu": _mu, "place": _place, "lqr": _lqr, "hinf": _hinf}
 
 
 def design_nominal(spec: NominalSpec, sys: control.StateSpace, source: str = "<design>") -> NominalDesign:
@@ -90,8 +177,11 @@ def design_nominal(spec: NominalSpec, sys: control.StateSpace, source: str = "<d
         method = NOMINAL_METHODS[spec.method]
     except KeyError:
         raise DesignError(source, "nominal.method", f"unknown method {spec.method!r}") from None
-    K = np.atleast_2d(method(spec, A, B, source))
-    K = np.real_if_close(K).astype(float)
+    out: Any = method(spec, A, B, source)
+    gamma = gamma_opt = 0.0
+    if isinstance(out, tuple):
+        out, gamma, gamma_opt = out
+    K = np.real_if_close(np.atleast_2d(out)).astype(float)
     acl = A - B @ K
     poles = np.linalg.eigvals(acl)
     poles = poles[np.lexsort((poles.imag, poles.real))]
@@ -105,4 +195,6 @@ def design_nominal(spec: NominalSpec, sys: control.StateSpace, source: str = "<d
         beta0=0.0,
         beta1=float(np.linalg.norm(K)),
         closed_loop=cl,
+        gamma=float(gamma),
+        gamma_opt=float(gamma_opt),
     )

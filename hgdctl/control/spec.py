@@ -10,7 +10,7 @@ class NominalSpec:
     """The nominal law u0 = -K x on the linear nominal (A, B)."""
 
     method: str = "mu"
-    """``mu`` (the paper's mu = C x law), ``place`` or ``lqr``."""
+    """``mu`` (the paper's mu = C x law), ``place``, ``lqr`` or ``hinf`` (static H-infinity state feedback)."""
     C: tuple[float, ...] = (221.07, 0.0833, -1.515, 1.0)
     """Row C of mu = C x (also the SMC surface)."""
     k: float = 5.0
@@ -23,7 +23,12 @@ class NominalSpec:
     Q: tuple[float, ...] = ()
     """Diagonal of the LQR state weight; empty: the identity."""
     R: float = 1.0
-    """LQR input weight (1/V^2)."""
+    """LQR and H-infinity input weight (1/V^2)."""
+    hinf_bw: tuple[float, ...] = ()
+    """H-infinity: per-state gains of the disturbance input B_w = diag(hinf_bw); empty: the directions and sizes
+    of the design's Delta A, Delta B (row i: uncertainty_scale r_i ||A_i|| + uncertainty_b_scale |B_i|)."""
+    gamma: float = 0.0
+    """H-infinity: the attenuation level gamma of ||T_zw||_inf < gamma; 0 takes the optimum (bisection, x 1.01)."""
 
 
 @dataclass(frozen=True)
