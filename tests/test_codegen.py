@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from hgdctl.app import bench
+from hgdctl.app import cmd_bench
 from hgdctl.app.cli import main
 from hgdctl.codegen import sil
 from hgdctl.codegen.export import STRICT_FLAGS
@@ -179,7 +179,7 @@ def test_bench_hand_written_agrees(capsys) -> None:
     import argparse
 
     top = argparse.ArgumentParser()
-    bench.register(top.add_subparsers())
+    cmd_bench.register(top.add_subparsers())
     args = top.parse_args(["bench", "export", str(DESIGNS / "paper-qismc.toml"), "--calls", "20000"])
     assert args.handler(args) == 0
     out = capsys.readouterr().out

@@ -65,7 +65,7 @@ BAD = [
     ("eps.toml", "[controller]\nswitching = 'tanh'\nepsilon = 0.0\n", "controller.epsilon: must be > 0"),
     ("cb.toml", "[nominal]\nC = [1.0, 0.0, 0.0, 0.0]\n", "nominal.C: C B = 0 is singular"),
     ("x0.toml", "[simulation]\nx0 = [0.0, 0.0, nan, 0.0]\n", "simulation.x0[2]: must be finite"),
-    ("name.toml", "name = '3d'\n", "name: '3d' is not a C identifier"),
+    ("name.toml", "name = '3d'\n", "name: '3d' cannot prefix C symbols"),
     ("choice.toml", "[controller]\nkind = 'qsmc'\n", "did you mean 'qismc'?"),
     ("rows.toml", "[montecarlo]\nrow_scale = [0.1, 0.0, 0, 0, 0, 0, 0, 0]\n", "row 1: min 0.1 > max 0; swap them"),
 ]

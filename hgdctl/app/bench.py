@@ -6,7 +6,8 @@
 the same RK4 and model (``templates/handwritten_loop.c.in``). ``bench export`` times the
 exported step against a hand-written C QISMC law (``templates/bench_export.c.in``);
 ``bench montecarlo`` the campaign throughput against the hand-written loop on the same cores.
-The hand-written baselines live here, with the benchmarks, and nowhere else.
+The hand-written baselines live here, with the benchmarks, and nowhere else. The options and
+``bench cli`` (process start of ``hgdctl --help``) are in `hgdctl.app.cmd_bench`.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ def _best(fn, repeat: int) -> float:
 
 
 def bench_sim(args: argparse.Namespace) -> int:
-    """Handle ``hgdctl bench sim``."""
+    """Time the paper's QISMC loop: hgdctl's compiled run, a hand-written C loop, input_output_response."""
     import control
 
     from hgdctl.app.reproduce import paper_design
@@ -217,11 +218,9 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
 
     from hgdctl.app.reproduce import paper_design
     from hgdctl.campaigns.runner import Sample, draw, loop_of, open_folder, run_local
-    from hgdctl.campaigns.store import CampaignError, export, read_runs
+    from hgdctl.campaigns.store import export, read_runs
     from hgdctl.config.campaigning import campaign_of
 
-    if args.n <= 0 or args.workers <= 0:
-        raise CampaignError("--n and --workers must be positive integers")
     design = paper_design("qismc").replace([f"simulation.horizon={args.horizon!r}", f"simulation.dt={args.dt!r}"])
     setup = campaign_of(design)
     cl = loop_of(setup)
@@ -332,59 +331,3 @@ def _warm(setup: Any) -> None:
     from hgdctl.campaigns.runner import loop_of
 
     loop_of(setup)
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``bench`` with its ``sim``, ``export`` and ``montecarlo`` subcommands."""
-    from hgdctl.app.options import add_design_arguments
-
-    p = sub.add_parser(
-        "bench",
-        help="speed benchmarks, printed as ratios against same-run baselines",
-        description="Speed benchmarks; each prints ratios against baselines measured in the same run.",
-    )
-    bsub = p.add_subparsers(dest="bench", metavar="BENCH")
-    bsub.required = True
-    b = bsub.add_parser(
-        "sim",
-        help="compiled closed loop vs input_output_response and hand-written C",
-        description=(
-            "Time the paper's QISMC closed loop: hgdctl's compiled run, control.input_output_response (RK45) on "
-            "the same right-hand side, and a hand-written C RK4 loop of the same model; print the ratios."
-        ),
-    )
-    b.add_argument("--horizon", type=float, default=0.2, help="simulated time (s), default %(default)s")
-    b.add_argument("--dt", type=float, default=1e-6, help="RK4 step (s), default %(default)s")
-    b.add_argument("--rtol", type=float, default=1e-8, help="RK45 relative tolerance of the baseline")
-    b.add_argument("--repeat", type=int, default=5, help="timing repeats (best is kept)")
-    b.add_argument("--skip-baseline", action="store_true", help="skip the slow input_output_response run")
-    b.set_defaults(handler=bench_sim)
-
-    b = bsub.add_parser(
-        "export",
-        help="ns per exported step call: C loop, hand-written C, Python",
-        description=(
-            "Time <name>_step in a tight C loop against a hand-written C QISMC law compiled in the same run, and "
-            "the same step called from Python (CasADi Function, compiled C through ctypes)."
-        ),
-    )
-    add_design_arguments(b)
-    b.add_argument("--ts", type=float, default=None, metavar="SECONDS", help="sampling period (default 1e-5 if unset)")
-    b.add_argument("--calls", type=int, default=1_000_000, help="calls per C timing (default: %(default)s)")
-    b.set_defaults(handler=bench_export)
-
-    b = bsub.add_parser(
-        "montecarlo",
-        help="Monte Carlo throughput: local pool vs hand-written C on the same cores, and through Dask",
-        description=(
-            "Simulations per second of the paper's QISMC campaign on W cores, against a hand-written C RK4 loop "
-            "of the same model on the same cores, and the per-run cost through Dask."
-        ),
-    )
-    b.add_argument("--n", type=int, default=32, help="runs per measurement (default %(default)s)")
-    b.add_argument("--workers", type=int, default=2, help="processes / threads on each side (default %(default)s)")
-    b.add_argument("--horizon", type=float, default=0.2, help="simulated time (s), default %(default)s")
-    b.add_argument("--dt", type=float, default=1e-6, help="RK4 step (s), default %(default)s")
-    b.add_argument("--scheduler", default=None, help="Dask scheduler (default: a LocalCluster of --workers processes)")
-    b.add_argument("--no-dask", action="store_true", help="skip the Dask measurement")
-    b.set_defaults(handler=bench_montecarlo)

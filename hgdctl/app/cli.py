@@ -1,8 +1,13 @@
 """The ``hgdctl`` command: thin subcommands over the library.
 
-Each subcommand is one module of this package (``cmd_<name>.py``, and ``bench.py``) with a
+Each subcommand is one module of this package (``cmd_<name>.py``) with a
 ``register(subparsers)`` function; command modules import the library only when they run,
 so ``--help`` stays fast. Bad input ends with one line on stderr and exit 2.
+
+Every command runs inside one output transaction (`hgdctl.core.output.transaction`): the
+outputs it declares are checked before it computes anything, written under temporary names,
+and moved into place only when it returns (exit 0, or 1 for a scored run that failed); on bad
+input (exit 2) or Ctrl-C nothing is written. Input files are never overwritten unless ``--force``.
 """
 
 from __future__ import annotations
@@ -14,9 +19,12 @@ import warnings
 from typing import NoReturn
 
 from hgdctl.core.errors import HgdctlError
+from hgdctl.core.output import transaction
+from hgdctl.core.version import __version__
 
 #: Modules that contribute subcommands, in the order of the pipeline.
 COMMAND_MODULES = (
+    "hgdctl.app.cmd_designs",
     "hgdctl.app.cmd_simulate",
     "hgdctl.app.cmd_reproduce",
     "hgdctl.app.cmd_verify",
@@ -24,14 +32,16 @@ COMMAND_MODULES = (
     "hgdctl.app.cmd_compare",
     "hgdctl.app.cmd_report",
     "hgdctl.app.cmd_montecarlo",
-    "hgdctl.app.bench",
+    "hgdctl.app.cmd_bench",
 )
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2, like every other bad input
-        self.print_usage(sys.stderr)
-        self.exit(2, f"hgdctl: error: {message}\n")
+        # argparse says "argument --dt: invalid float value: 'x'": name the option first, as every other error.
+        if message.startswith("argument "):
+            message = message[len("argument ") :]
+        self.exit(2, f"hgdctl: error: {message} (see {self.prog} --help)\n")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -44,6 +54,7 @@ def parser() -> argparse.ArgumentParser:
         ),
         epilog="Every command that takes a DESIGN also takes --set section.key=VALUE (VALUE a TOML literal).",
     )
+    top.add_argument("--version", action="version", version=f"hgdctl {__version__}")
     sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMAND_MODULES:
@@ -64,9 +75,14 @@ def main(argv: list[str] | None = None) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("always")
             warnings.formatwarning = lambda msg, cat, *a, **k: f"hgdctl: warning: {msg}\n"
-            return int(args.handler(args) or 0)
+            with transaction(force=bool(getattr(args, "force", False))):
+                return int(args.handler(args) or 0)
     except HgdctlError as exc:
         print(f"hgdctl: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file system refusal the checks could not foresee (disk full, a race)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"hgdctl: error: {where}{exc.strerror or exc}; nothing was written", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("hgdctl: interrupted", file=sys.stderr)

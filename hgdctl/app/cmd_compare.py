@@ -14,7 +14,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="compare designs side by side (metrics table, overlaid e, u, s)",
         description=(
             "Simulate each DESIGN and write one metrics table (compare.md, compare.json) and overlaid plots "
-            "of e, u and s (e.png, u.png, s.png) with a pole map (poles.png)."
+            "of e, u and s (e.png, u.png, s.png) with a pole map (poles.png). Exit 0 when every run is ok, "
+            "1 when one diverged, 2 on bad input (nothing written)."
         ),
     )
     add_design_arguments(p, many=True)
@@ -26,7 +27,9 @@ def run(args: argparse.Namespace) -> int:
     """Simulate every design, print the table, write the files; exit 0 when every run is ok."""
     from hgdctl.app.explore import compare
     from hgdctl.config.design import load_design
+    from hgdctl.core.output import declare
 
+    declare(args.out, "--out", folder=True)
     designs = [load_design(path, args.overrides) for path in args.design]  # validate all before running
     comp = compare(designs)
     print(comp.table())

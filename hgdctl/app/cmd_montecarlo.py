@@ -49,10 +49,12 @@ def run(args: argparse.Namespace) -> int:
     from hgdctl.campaigns.store import CampaignError
     from hgdctl.config.campaigning import campaign
     from hgdctl.config.design import load_design
-    from hgdctl.sim.metrics import UNITS
+    from hgdctl.core.output import declare
+    from hgdctl.sim.metrics import UNITS, format_value
 
     if args.n <= 0:  # before the design is even read: nothing to do, nothing written
         raise CampaignError(f"--n: the number of runs must be a positive integer, got {args.n}")
+    declare(args.out, "--out", folder=True)
     design = load_design(args.design, args.overrides)
     s = campaign(
         design,
@@ -73,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     )
     for key in ("settling_time", "max_abs_u", "int_e2"):
         e = s["statistics"][key]
-        print(f"  {key:<14} p5 {e['p5']:.4g}  p50 {e['p50']:.4g}  p95 {e['p95']:.4g}  max {e['max']:.4g} {UNITS[key]}")
+        q = {k: format_value(key, e[k]) for k in ("p5", "p50", "p95", "max")}
+        print(f"  {key:<14} p5 {q['p5']}  p50 {q['p50']}  p95 {q['p95']}  max {q['max']} {UNITS[key]}")
     print(f"wrote {Path(args.out) / 'runs.csv'}, summary.json, summary.md, histograms.png")
     return 0

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
-from hgdctl.app.options import DEFAULT_EXPORT_TS, add_design_arguments
+from hgdctl.app.options import DEFAULT_EXPORT_TS, add_design_arguments, positive
 from hgdctl.core.errors import HgdctlError
 
 
@@ -38,13 +37,13 @@ def run(args: argparse.Namespace) -> int:
     """Write the report page."""
     out = Path(args.output)
     if out.suffix.lower() not in (".html", ".htm"):
-        raise HgdctlError(f"-o {out}: the report is HTML; name the file FILE.html")
-    if not (args.export_ts > 0 and math.isfinite(args.export_ts)):
-        raise HgdctlError(f"--export-ts {args.export_ts:g}: must be a positive controller period (s), e.g. 1e-5")
+        raise HgdctlError(f"-o: {out}: the report is HTML; name the file FILE.html")
+    positive("--export-ts", args.export_ts, "s", "1e-5")
     from hgdctl.app.report import report_html
     from hgdctl.config.design import load_design
-    from hgdctl.core.output import atomic_write
+    from hgdctl.core.output import atomic_write, declare
 
+    declare(out, "-o")
     design = load_design(args.design, args.overrides)
     atomic_write(
         out, report_html(design, verify=not args.no_verify, export=not args.no_export, export_ts=args.export_ts)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from hgdctl.app.options import add_design_arguments
+from hgdctl.core.errors import HgdctlError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -13,37 +14,61 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "simulate",
         help="run one closed loop and print its metrics",
-        description="Simulate DESIGN's closed loop (plant + controller) and print the regulation metrics.",
+        description=(
+            "Simulate DESIGN's closed loop (plant + controller) and print the regulation metrics. "
+            "Exit 0 when the run is ok, 1 when it diverged, 2 on bad input (nothing written)."
+        ),
     )
     add_design_arguments(p)
     p.add_argument("--json", metavar="FILE", help="write the metrics (and their conventions) as JSON")
-    p.add_argument("--plot", metavar="FILE", help="write e, u and s against time as PNG")
-    p.add_argument("--dt", type=float, help="RK4 step (s), overrides simulation.dt")
+    p.add_argument("--plot", metavar="FILE.png", help="write e, u and s against time as PNG")
+    p.add_argument(
+        "--dt", type=float, metavar="SECONDS", help="RK4 step, overrides simulation.dt (0 chooses it automatically)"
+    )
     p.set_defaults(handler=run)
+
+
+def payload(design, result, m) -> dict:  # noqa: ANN001 - Design, SimResult, Metrics (imported lazily)
+    """The ``--json`` record of a run: the metrics, their conventions, the status and the step."""
+    from hgdctl.sim.metrics import KEYS, conventions
+
+    out = {k: getattr(m, k) for k in KEYS}
+    out.update(
+        log_period=m.log_period,
+        conventions=conventions(m.log_period),
+        status=result.status,
+        design=design.name,
+        dt=result.dt,
+    )
+    if result.status != "ok":
+        out.update(failure_time=result.failure_time, failure_state=[float(v) for v in result.failure_state])
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, print the metrics table, write the requested files; exit 0 when the run is ok."""
     from hgdctl.config.build import simulate
     from hgdctl.config.design import load_design
-    from hgdctl.core.output import atomic_write, json_text
-    from hgdctl.sim.metrics import KEYS, conventions, format_table, metrics
+    from hgdctl.core.output import atomic_write, declare, json_text
+    from hgdctl.sim.metrics import format_table, metrics
 
+    if args.plot and Path(args.plot).suffix.lower() != ".png":
+        raise HgdctlError(f"--plot: {args.plot}: the plot is PNG; name the file FILE.png")
+    for option, path in (("--json", args.json), ("--plot", args.plot)):
+        if path:
+            declare(path, option)  # checked now, written only if the whole command succeeds
     design = load_design(args.design, args.overrides)
-    result = simulate(design, dt=args.dt)
+    if args.dt is not None:
+        design = design.replace({"simulation.dt": args.dt}, source="--dt")
+    result = simulate(design)
     m = metrics(result)
     print(f"{design.name}: {result.status}, dt = {result.dt:.3g} s, ts = {result.ts:g} s")
+    if result.status != "ok":
+        state = ", ".join(f"{v:.3g}" for v in result.failure_state)
+        print(f"diverged at t = {result.failure_time:.6g} s, x = [{state}]")
     print(format_table({design.name: m}, log_period=m.log_period))
     if args.json:
-        payload = {k: getattr(m, k) for k in KEYS}
-        payload.update(
-            log_period=m.log_period,
-            conventions=conventions(m.log_period),
-            status=result.status,
-            design=design.name,
-            dt=result.dt,
-        )
-        atomic_write(args.json, json_text(payload))
+        atomic_write(args.json, json_text(payload(design, result, m)))
     if args.plot:
         from hgdctl.app.plotting import plot_run  # matplotlib only when a plot is asked for
 

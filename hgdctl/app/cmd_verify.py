@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
 from hgdctl.analysis.spec import SAFETY
@@ -66,10 +67,15 @@ def run(args: argparse.Namespace) -> int:
     """Verify, print the report, write the requested files; exit 0 when every condition holds."""
     from hgdctl.config.design import load_design, to_toml
     from hgdctl.config.verifying import suggest, verify
-    from hgdctl.core.output import atomic_write, json_text
+    from hgdctl.core.output import atomic_write, declare, json_text
 
     if args.suggest and not (math.isfinite(args.safety) and args.safety >= 1.0):
         raise HgdctlError(f"--safety: must be >= 1, got {args.safety!r}")
+    for option, path in (("--json", args.json), ("--suggest", args.suggest)):
+        if path:
+            declare(path, option)  # checked now (not the design file unless --force), written at the end
+    if args.json and args.suggest and Path(args.json).resolve() == Path(args.suggest).resolve():
+        raise HgdctlError(f"--suggest: {args.suggest}: is also the --json file; name two different files")
     design = load_design(args.design, args.overrides)
     rep = verify(design)
     print(format_report(rep))

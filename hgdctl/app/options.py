@@ -1,16 +1,24 @@
-"""Command-line options shared by the commands."""
+"""Command-line options shared by the commands, and the checks of option values."""
 
 from __future__ import annotations
 
 import argparse
+import math
+
+from hgdctl.core.errors import HgdctlError
 
 #: Controller period used by the report's export section when the design is continuous-time (s).
 DEFAULT_EXPORT_TS = 1e-5
 
 
 def add_design_arguments(p: argparse.ArgumentParser, many: bool = False) -> None:
-    """Add DESIGN (one or many) and the repeatable --set option."""
-    p.add_argument("design", nargs="+" if many else None, metavar="DESIGN", help="design file (TOML), see designs/")
+    """Add DESIGN (one or many), the repeatable --set option and --force."""
+    p.add_argument(
+        "design",
+        nargs="+" if many else None,
+        metavar="DESIGN",
+        help="design file (TOML), or the name of a shipped design (list them with 'hgdctl designs')",
+    )
     p.add_argument(
         "--set",
         dest="overrides",
@@ -19,3 +27,19 @@ def add_design_arguments(p: argparse.ArgumentParser, many: bool = False) -> None
         metavar="SECTION.KEY=VALUE",
         help="override a design key, VALUE a TOML literal (repeatable), e.g. --set controller.epsilon=0.5",
     )
+    p.add_argument("--force", action="store_true", help="allow an output to overwrite an input file (a design)")
+
+
+def positive(option: str, value: float, unit: str = "s", example: str = "") -> float:
+    """Refuse an option value that is not a positive, finite number (one-line error naming the option)."""
+    if not (value > 0 and math.isfinite(value)):
+        hint = f", e.g. {option} {example}" if example else ""
+        raise HgdctlError(f"{option}: must be a positive, finite number ({unit}), got {value!r}{hint}")
+    return value
+
+
+def count(option: str, value: int) -> int:
+    """Refuse an integer option that is not positive."""
+    if value <= 0:
+        raise HgdctlError(f"{option}: must be a positive integer, got {value}")
+    return value

@@ -17,7 +17,7 @@ import numpy as np
 from hgdctl.config.build import simulate
 from hgdctl.config.design import Design, load_design
 from hgdctl.core.output import atomic_write, json_text
-from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, metrics
+from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, format_value, metrics
 from hgdctl.sim.result import SimResult
 
 KINDS = ("qismc", "ismc", "smc")
@@ -49,7 +49,7 @@ def paper_design(kind: str, uncertainty: bool = False) -> Design:
     """Return the built-in paper design of a controller kind (as ``designs/paper-<kind>.toml``)."""
     base = Design(name=f"paper_{kind}", description=f"Paper's {kind.upper()} scenario.")
     over = [f"controller.kind={kind!r}", f"plant.uncertainty={'true' if uncertainty else 'false'}"]
-    return base.replace([o.replace("'", '"') for o in over])
+    return base.replace([o.replace("'", '"') for o in over], source=base.source)
 
 
 def _designs(folder: Path | None, uncertainty: bool) -> dict[str, Design]:
@@ -62,10 +62,8 @@ def _designs(folder: Path | None, uncertainty: bool) -> dict[str, Design]:
     return out
 
 
-def _fmt(v: float) -> str:
-    if v is None or (isinstance(v, float) and math.isinf(v)):
-        return "> horizon"
-    return f"{v:.4g}"
+def _fmt(v: float, key: str = "settling_time") -> str:
+    return format_value(key, v)
 
 
 def _table(title: str, rows: dict[str, Metrics], paper: dict[str, tuple], log_period: float) -> str:
@@ -77,7 +75,7 @@ def _table(title: str, rows: dict[str, Metrics], paper: dict[str, tuple], log_pe
     lines = [f"### {title}", "", f"_{conventions(log_period)}_", "", head, "|---|" + "---|" * (len(TABLE_KEYS) + 2)]
     for kind in KINDS:
         m = rows[kind]
-        vals = [_fmt(getattr(m, k)) for k in TABLE_KEYS]
+        vals = [_fmt(getattr(m, k), k) for k in TABLE_KEYS]
         lines.append(f"| {kind.upper()} (hgdctl) | " + " | ".join(vals) + f" | {m.int_u2:.4g} | {m.int_e2:.4g} |")
         lines.append(f"| {kind.upper()} (paper) | " + " | ".join(f"{v:.4g}" for v in paper[kind]) + " | – | – |")
     return "\n".join(lines)
@@ -140,8 +138,10 @@ def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None
             "table3": {k: dict(zip(TABLE_KEYS, v, strict=True)) for k, v in PAPER_TABLES[True].items()},
             "table4": {k: dict(zip(TABLE4_KEYS, v, strict=True)) for k, v in PAPER_TABLE4.items()},
         },
+        "status": {
+            f"{k}_{'uncertain' if unc else 'nominal'}": r.status for unc in results for k, r in results[unc].items()
+        },
     }
-    out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "tables.md", md)
     atomic_write(out / "tables.json", json_text(data))
     atomic_write(out / "NOTES.md", notes_text())

@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import re
+import socket
 import sqlite3
 import sys
 import tempfile
@@ -184,12 +186,18 @@ def open_folder(out: Path, identity: dict[str, str], resume: bool) -> sqlite3.Co
     """Open (or create) the campaign database in ``out`` after checking it holds this campaign."""
     path = out / DATABASE
     if path.exists():
-        db = connect(path)
+        db = None
         try:
+            db = connect(path)
             held = identity_of(db)
+            finished(db)  # the runs table must be readable too
         except sqlite3.DatabaseError as exc:
-            db.close()
-            raise CampaignError(f"{out}: {DATABASE} is not a campaign database ({exc}); choose another --out") from None
+            if db is not None:
+                db.close()
+            raise CampaignError(
+                f"--out: {out}: {DATABASE} is not a readable campaign database ({exc}); "
+                "choose another --out, or delete the file to start over"
+            ) from None
         if held != identity:
             db.close()
             diff = [k for k in ("digest", "seed", "n") if held.get(k) != identity[k]]
@@ -217,11 +225,33 @@ def open_folder(out: Path, identity: dict[str, str], resume: bool) -> sqlite3.Co
     return connect(path)
 
 
+#: Address forms a Dask scheduler is reached at: scheme://host:port (tcp, tls, ws, wss, inproc, ucx).
+_SCHEDULER = re.compile(r"(tcp|tls|ws|wss|ucx)://[^\s/:]+(:\d{1,5})?|inproc://\S+")
+
+
 def connect_scheduler(address: str, timeout: float) -> Any:
+    """Connect to a Dask scheduler within ``timeout`` seconds, or raise a one-line `CampaignError`."""
+    if not _SCHEDULER.fullmatch(address):
+        raise CampaignError(
+            f"--scheduler: {address!r} is not a scheduler address; pass tcp://HOST:PORT (e.g. tcp://10.0.0.5:8786)"
+        )
+    if not (timeout > 0 and math.isfinite(timeout)):
+        raise CampaignError(f"--timeout: must be a positive number of seconds, got {timeout!r}")
     try:
         from dask.distributed import Client
     except ImportError:
         raise CampaignError("--scheduler needs Dask: python -m pip install 'hgdctl[cluster]'") from None
+    # A Client that fails to start is closed again by its __del__, which waits 20 s more and prints a
+    # traceback: reach the port first with a plain socket, within the timeout, and build the Client only then.
+    m = re.fullmatch(r"tcp://([^\s/:]+)(?::(\d+))?", address)
+    if m:
+        try:
+            socket.create_connection((m.group(1), int(m.group(2) or 8786)), timeout=timeout).close()
+        except OSError as exc:
+            raise CampaignError(
+                f"--scheduler: cannot reach the Dask scheduler at {address} within {timeout:g} s "
+                f"({exc.strerror or exc or type(exc).__name__}); start one with 'dask scheduler' and pass its tcp://HOST:PORT"
+            ) from None
     try:
         return Client(address, timeout=timeout, set_as_default=False)
     except Exception as exc:  # OSError, TimeoutError, ValueError on a bad address
@@ -290,10 +320,11 @@ def campaign(
     own_client = None
     if scheduler is not None and client is None:
         client = own_client = connect_scheduler(scheduler, timeout)  # before anything is written
+    created = [f for f in (out, *out.parents) if not f.exists()]  # folders open_folder will create
+    fresh_db = not (out / DATABASE).exists()
     try:
         db = open_folder(out, identity, resume)
         try:
-            atomic_write(out / "design.toml", setup.text)
             todo = [i for i in range(n) if i not in finished(db)]
             bar = Progress(n, n - len(todo)) if progress else None
             try:
@@ -313,14 +344,31 @@ def campaign(
                 if bar is not None:
                     bar.close()
             missing = n - len(finished(db))
-        finally:
+        except BaseException:
+            empty = not finished(db)
             db.close()
+            if fresh_db and empty:  # nothing to resume: leave nothing behind
+                _remove_campaign(out, created)
+            raise
+        db.close()
     finally:
         if own_client is not None:
             own_client.close()
     if missing:  # pragma: no cover - every backend path stores or raises
         raise CampaignError(f"{out}: {missing} runs missing after the campaign; run again with --resume")
+    atomic_write(out / "design.toml", setup.text)
     return export(out, setup, seed)
+
+
+def _remove_campaign(out: Path, created: list[Path]) -> None:
+    """Remove a campaign database that holds no run, and the folders the campaign created for it."""
+    for suffix in ("", "-wal", "-shm", "-journal"):
+        (out / (DATABASE + suffix)).unlink(missing_ok=True)
+    for folder in created:  # innermost first
+        try:
+            folder.rmdir()
+        except OSError:  # something else was written there meanwhile: keep it
+            break
 
 
 def _store(db: sqlite3.Connection, rows: list[dict[str, Any]], bar: Progress | None) -> None:

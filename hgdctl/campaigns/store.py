@@ -22,7 +22,7 @@ from hgdctl.campaigns.setup import Campaign
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.output import atomic_write, json_text
 from hgdctl.model.plant import HarmonicDrive
-from hgdctl.sim.metrics import KEYS, UNITS, conventions
+from hgdctl.sim.metrics import KEYS, UNITS, conventions, format_value
 
 #: Name of the campaign database inside the output folder.
 DATABASE = "campaign.sqlite"
@@ -177,7 +177,7 @@ def summary_markdown(summary: dict[str, Any], seed: int) -> str:
     for key, e in s["statistics"].items():
         lines.append(
             f"| {key} ({UNITS[key]}) | "
-            + " | ".join(f"{e[k]:.4g}" for k in ("p5", "p50", "p95", "max"))
+            + " | ".join(format_value(key, e[k]) for k in ("p5", "p50", "p95", "max"))
             + f" | {e['max_run']} |"
         )
     lim = s["limits"]
@@ -185,7 +185,7 @@ def summary_markdown(summary: dict[str, Any], seed: int) -> str:
     labels = {
         "diverged": "diverged (non-finite state)",
         "max_abs_u": f"max|u| > {lim['max_abs_u']:g} V",
-        "settling_time": f"settling time > {lim['max_settling_time']:g} s",
+        "settling_time": f"settling time > {lim['max_settling_time']:g} s (or not settled)",
         "any": "any of the above",
     }
     for key, label in labels.items():
@@ -203,7 +203,7 @@ def summary_markdown(summary: dict[str, Any], seed: int) -> str:
         lines.append(
             f"| {r['index']} | "
             + " | ".join(f"{r[k]:.4g}" for k in DRAWN)
-            + f" | {r['status']} | {', '.join(r['violations']) or '-'} | {r['int_e2']:.4g} |"
+            + f" | {r['status']} | {', '.join(r['violations']) or '-'} | {format_value('int_e2', r['int_e2'])} |"
         )
     return "\n".join(lines) + "\n"
 

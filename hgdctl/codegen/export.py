@@ -14,7 +14,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
-import os
 import re
 import subprocess
 import tempfile
@@ -29,6 +28,8 @@ import numpy as np
 from hgdctl.control.controller import Controller
 from hgdctl.core.cbuild import build_library, compiler, flatten, generate, work_sizes
 from hgdctl.core.errors import HgdctlError
+from hgdctl.core.names import name_problem
+from hgdctl.core.output import place
 from hgdctl.core.templates import render
 from hgdctl.core.version import __version__
 
@@ -96,11 +97,9 @@ def record_hash(rec: dict) -> str:
 
 
 def _check_name(name: str) -> None:
-    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*", name) or len(name) > 63:
-        raise HgdctlError(
-            f"name: {name!r} cannot prefix C symbols; use letters and digits with single inner underscores, "
-            "at most 63 characters (e.g. 'paper_qismc')"
-        )
+    problem = name_problem(name)
+    if problem:
+        raise HgdctlError(f"name: {problem}")
 
 
 def generate_code(functions: list[ca.Function], name: str) -> str:
@@ -249,19 +248,16 @@ def export(
     compiler()  # fail early, before anything is generated or written
     files_text, digest = texts(controller, name, real, record, x0, plant_description, state_names)
     out = Path(out_dir)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.") as tmp:
+    with tempfile.TemporaryDirectory(prefix=f"hgdctl-{name}-") as tmp:
         tmp_dir = Path(tmp)
         for suffix, text in files_text.items():
             (tmp_dir / f"{name}{suffix}").write_text(text)
         # Prove the contract before publishing: strict compile of the step and the harness.
         cc([*STRICT_FLAGS, f"{name}_main.c", f"{name}.c", "-lm", "-o", "harness"], f"{name}.c", cwd=tmp_dir)
-        (tmp_dir / "harness").unlink()
-        out.mkdir(parents=True, exist_ok=True)
         files = {}
         for key, suffix in (("header", ".h"), ("source", ".c"), ("main", "_main.c"), ("json", ".json")):
             target = out / f"{name}{suffix}"
-            os.replace(tmp_dir / f"{name}{suffix}", target)
+            place(tmp_dir / f"{name}{suffix}", target)  # staged until the command succeeds (core.output)
             files[key] = target
     integration = str(getattr(controller.law, "integration", ""))
     return ExportResult(name, out, files, digest, real, controller.ts, integration, controller.n)

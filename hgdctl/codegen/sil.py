@@ -19,7 +19,7 @@ import numpy as np
 from hgdctl.codegen.export import CompiledExport
 from hgdctl.core.errors import HgdctlError
 from hgdctl.sim.closedloop import ClosedLoop
-from hgdctl.sim.metrics import KEYS, Metrics, metrics
+from hgdctl.sim.metrics import KEYS, Metrics, format_value, metrics
 from hgdctl.sim.result import SimResult
 
 #: Double export: max relative difference on u and x over the closed-loop run.
@@ -98,10 +98,8 @@ class SilReport:
             "  metric            C               Python          rel diff",
         ]
         for k in KEYS:
-            lines.append(
-                f"  {k:<17} {getattr(self.metrics_c, k):<15.8g} {getattr(self.metrics_py, k):<15.8g} "
-                f"{self.metric_rel[k]:.3g}"
-            )
+            c, py = (format_value(k, getattr(m, k), 8) for m in (self.metrics_c, self.metrics_py))
+            lines.append(f"  {k:<17} {c:<15} {py:<15} {self.metric_rel[k]:.3g}")
         if self.tol_metrics:
             lines.append(f"  metrics tolerance (3 significant digits): {self.tol_metrics:g}")
         if self.floor:

@@ -56,7 +56,8 @@ def nominal_model(design: Design) -> control.StateSpace:
 def build(design: Design, ts: float | None = None) -> Parts:
     """Return the design's plant, nominal design, law and controller (period ``ts``, default the design's)."""
     plant = make_plant(design)
-    nominal = design_nominal(design.nominal, plant.nominal_ss(), design.source)
+    key = {"mu": "nominal.C", "place": "nominal.poles", "lqr": "nominal.Q"}.get(design.nominal.method, "nominal.method")
+    nominal = design_nominal(design.nominal, plant.nominal_ss(), design.source_of(key))
     law = make_law(design)
     period = design.simulation.ts if ts is None else ts
     controller = Controller(law, nominal, plant.A, plant.B, ts=period, source=design.source)
@@ -72,7 +73,9 @@ def closed_loop(design: Design) -> ClosedLoop:
     if key not in _CACHE:
         parts = build(design)
         _CACHE[key] = ClosedLoop(parts.plant, parts.controller, design.simulation, design.name, design.source)
-    return _CACHE[key]
+    loop = _CACHE[key]
+    loop.origins = dict(design.origins)  # this call's option sources, for the cost refusal's message
+    return loop
 
 
 def simulate(design: Design, dt: float | None = None) -> SimResult:

@@ -48,5 +48,9 @@ def draw(design: Design, seed: int, index: int) -> runner.Sample:
 
 
 def campaign(design: Design, n: int, out: str | Path = "montecarlo-out", **kwargs: Any) -> dict[str, Any]:
-    """Run (or resume) a Monte Carlo campaign of a design (`hgdctl.campaigns.runner.campaign`); return its summary."""
+    """Run (or resume) a Monte Carlo campaign of a design (`hgdctl.campaigns.runner.campaign`); return its summary.
+
+    A run of the nominal plant that would exceed the cost limits is refused before anything is written.
+    """
+    closed_loop(design).check_budget()
     return runner.campaign(campaign_of(design), n, out=out, **kwargs)

@@ -17,6 +17,7 @@ import math
 import re
 import tomllib
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,8 @@ from hgdctl.campaigns.spec import MonteCarloSpec
 from hgdctl.config.choices import CHOICES
 from hgdctl.control.spec import ControllerSpec, NominalSpec
 from hgdctl.core.errors import DesignError
+from hgdctl.core.names import name_problem
+from hgdctl.core.output import protect
 from hgdctl.model.plant import HarmonicDrive
 from hgdctl.model.spec import PlantSpec
 from hgdctl.sim.spec import SimulationSpec
@@ -60,11 +63,18 @@ class Design:
     montecarlo: MonteCarloSpec = field(default_factory=MonteCarloSpec)
     source: str = field(default="<defaults>", compare=False)
     """Where the design came from (file path), for error messages."""
+    origins: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
+    """Where each overridden ``section.key`` came from (``--set``, ``--dt``, ...), for error messages."""
+
+    def source_of(self, key: str) -> str:
+        """The source that set ``key`` (``section.key``, an index allowed): an option, or the design's file."""
+        return self.origins.get(key.split("[")[0], self.source)
 
     def to_dict(self) -> dict[str, Any]:
         """Return the resolved design as plain data (JSON/TOML ready)."""
         out = dataclasses.asdict(self)
         out.pop("source")
+        out.pop("origins")
         return out
 
     def digest(self) -> str:
@@ -72,13 +82,22 @@ class Design:
         text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
-    def replace(self, overrides: list[str] | dict[str, Any]) -> Design:
-        """Return a copy with ``section.key`` overrides applied and validated."""
+    def replace(self, overrides: list[str] | dict[str, Any], source: str | None = None) -> Design:
+        """Return a copy with ``section.key`` overrides applied and validated.
+
+        ``source`` names where the overrides came from in error messages (default: ``--set`` for
+        ``"section.key=VALUE"`` strings, the design's own source for a mapping).
+        """
         data = self.to_dict()
-        items = overrides.items() if isinstance(overrides, dict) else _parse_overrides(overrides, self.source)
+        if isinstance(overrides, dict):
+            items, origin = list(overrides.items()), source or self.source
+        else:
+            items, origin = _parse_overrides(overrides, source or "--set"), source or "--set"
+        origins = dict(self.origins)
         for dotted, value in items:
-            _assign(data, dotted, value, self.source)
-        return from_dict(data, self.source)
+            _assign(data, dotted, value, origin)
+            origins[dotted] = origin
+        return from_dict(data, self.source, origins)
 
 
 _SECTIONS = {
@@ -91,16 +110,19 @@ _SECTIONS = {
 }
 
 
-def _suggest(key: str, options: typing.Iterable[str]) -> str:
+def _suggest(key: str, options: typing.Iterable[str], listed: bool = False) -> str:
+    """'; did you mean X?', else the list of the options (unless the message already ``listed`` them)."""
     close = difflib.get_close_matches(key, list(options), n=1, cutoff=0.5)
-    return f"; did you mean {close[0]!r}?" if close else f"; known keys: {', '.join(sorted(options))}"
+    if close:
+        return f"; did you mean {close[0]!r}?"
+    return "" if listed else f"; known keys: {', '.join(sorted(options))}"
 
 
 def _parse_overrides(overrides: list[str], source: str) -> list[tuple[str, Any]]:
     out = []
     for item in overrides:
         if "=" not in item:
-            raise DesignError("--set", item, "expected section.key=VALUE (VALUE a TOML literal)")
+            raise DesignError(source, item, "expected section.key=VALUE (VALUE a TOML literal)")
         dotted, text = item.split("=", 1)
         try:
             value = tomllib.loads(f"v = {text}")["v"]
@@ -109,7 +131,7 @@ def _parse_overrides(overrides: list[str], source: str) -> list[tuple[str, Any]]
             if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", text.strip()):
                 value = text.strip()
             else:
-                raise DesignError("--set", dotted, f"{text!r} is not a TOML literal") from None
+                raise DesignError(source, dotted, f"{text!r} is not a TOML literal") from None
         out.append((dotted.strip(), value))
     return out
 
@@ -118,15 +140,15 @@ def _assign(data: dict[str, Any], dotted: str, value: Any, source: str) -> None:
     parts = dotted.split(".")
     if len(parts) == 1:
         if parts[0] not in ("name", "description"):
-            raise DesignError("--set", dotted, "unknown key" + _suggest(parts[0], ["name", "description", *_SECTIONS]))
+            raise DesignError(source, dotted, "unknown key" + _suggest(parts[0], ["name", "description", *_SECTIONS]))
         data[parts[0]] = value
         return
     if len(parts) != 2 or parts[0] not in _SECTIONS:
-        raise DesignError("--set", dotted, "expected section.key with section one of " + ", ".join(_SECTIONS))
+        raise DesignError(source, dotted, "expected section.key with section one of " + ", ".join(_SECTIONS))
     section, key = parts
     names = [f.name for f in dataclasses.fields(_SECTIONS[section])]
     if key not in names:
-        raise DesignError("--set", dotted, "unknown key" + _suggest(key, names))
+        raise DesignError(source, dotted, "unknown key" + _suggest(key, names))
     data[section][key] = value
 
 
@@ -157,7 +179,7 @@ def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
     raise TypeError(tp)  # pragma: no cover - all field types are listed above
 
 
-def _build(cls: type, raw: Any, section: str, source: str) -> Any:
+def _build(cls: type, raw: Any, section: str, source: str, origins: Mapping[str, str]) -> Any:
     if not isinstance(raw, dict):
         raise DesignError(source, section, "expected a table")
     hints = typing.get_type_hints(cls)
@@ -168,103 +190,137 @@ def _build(cls: type, raw: Any, section: str, source: str) -> Any:
     kwargs = {}
     for key, value in raw.items():
         where = f"{section}.{key}"
-        kwargs[key] = _coerce(value, hints[key], where, source)
+        src = origins.get(where, source)
+        kwargs[key] = _coerce(value, hints[key], where, src)
         choices = CHOICES.get((section, key))
         if choices and kwargs[key] not in choices:
             raise DesignError(
-                source, where, f"{value!r} is not one of {', '.join(choices)}" + _suggest(str(value), choices)
+                src, where, f"{value!r} is not one of {', '.join(choices)}" + _suggest(str(value), choices, listed=True)
             )
     return cls(**kwargs)
 
 
-def from_dict(data: dict[str, Any], source: str = "<dict>") -> Design:
-    """Build and validate a `Design` from plain data (the parsed TOML)."""
+def from_dict(data: dict[str, Any], source: str = "<dict>", origins: Mapping[str, str] | None = None) -> Design:
+    """Build and validate a `Design` from plain data (the parsed TOML).
+
+    ``origins`` maps overridden ``section.key`` names to where they came from (error messages).
+    """
+    origins = dict(origins or {})
     known = ["name", "description", *_SECTIONS]
     for key in data:
         if key not in known:
             raise DesignError(source, key, "unknown key" + _suggest(key, known))
-    kwargs: dict[str, Any] = {"source": source}
+    kwargs: dict[str, Any] = {"source": source, "origins": origins}
     for key in ("name", "description"):
         if key in data:
-            kwargs[key] = _coerce(data[key], str, key, source)
+            kwargs[key] = _coerce(data[key], str, key, origins.get(key, source))
     for section, cls in _SECTIONS.items():
         if section in data:
-            kwargs[section] = _build(cls, data[section], section, source)
+            kwargs[section] = _build(cls, data[section], section, source, origins)
     design = Design(**kwargs)
     validate(design)
     return design
 
 
-def _need(cond: bool, source: str, key: str, message: str) -> None:
+def _need(cond: bool, d: Design, key: str, message: str) -> None:
     if not cond:
-        raise DesignError(source, key, message)
+        raise DesignError(d.source_of(key), key, message)
 
 
 def validate(d: Design) -> None:
     """Check the whole design for consistency; raise `DesignError` on the first problem."""
-    src = d.source
-    _need(
-        re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", d.name) is not None,
-        src,
-        "name",
-        f"{d.name!r} is not a C identifier; use letters, digits and _ (e.g. 'paper_qismc')",
-    )
+    problem = name_problem(d.name)
+    _need(problem is None, d, "name", f"{problem}")
     p, n, c, s = d.plant, d.nominal, d.controller, d.simulation
     nx = len(HarmonicDrive.state_names)  # the drive's state count, from the model
     states = ", ".join(HarmonicDrive.state_names)
-    _need(p.backlash_width >= 0, src, "plant.backlash_width", "must be >= 0 (rad)")
-    _need(p.dphi_amplitude >= 0, src, "plant.dphi_amplitude", "must be >= 0 (rad)")
-    _need(p.dphi_hold > 0, src, "plant.dphi_hold", "must be > 0 (s)")
-    _need(len(p.uncertainty_rows) == nx, src, "plant.uncertainty_rows", f"expected {nx} row multipliers")
+    _need(p.backlash_width >= 0, d, "plant.backlash_width", "must be >= 0 (rad)")
+    _need(p.dphi_amplitude >= 0, d, "plant.dphi_amplitude", "must be >= 0 (rad)")
+    _need(p.dphi_hold > 0, d, "plant.dphi_hold", "must be > 0 (s)")
+    _need(p.dphi_seed >= 0, d, "plant.dphi_seed", f"must be a non-negative integer, got {p.dphi_seed}")
+    _need(len(p.uncertainty_rows) == nx, d, "plant.uncertainty_rows", f"expected {nx} row multipliers")
     for key in ("motor_friction", "load_friction"):
-        _need(len(getattr(p, key)) == 3, src, f"plant.{key}", "expected [s1, s2, s3]")
-    _need(p.static_ratio >= 1, src, "plant.static_ratio", "must be >= 1 (f_s >= f_c)")
-    _need(p.v_stick > 0, src, "plant.v_stick", "must be > 0 (rad/s)")
-    _need(p.u_max >= 0, src, "plant.u_max", "must be >= 0 (V); 0 means no limit")
-    _need(len(n.C) == nx, src, "nominal.C", f"expected {nx} entries")
-    _need(n.k > 0, src, "nominal.k", "must be > 0 (1/s) for a stable mu = C x")
+        _need(len(getattr(p, key)) == 3, d, f"plant.{key}", "expected [s1, s2, s3]")
+    _need(p.static_ratio >= 1, d, "plant.static_ratio", "must be >= 1 (f_s >= f_c)")
+    _need(p.v_stick > 0, d, "plant.v_stick", "must be > 0 (rad/s)")
+    _need(p.u_max >= 0, d, "plant.u_max", "must be >= 0 (V); 0 means no limit")
+    _need(len(n.C) == nx, d, "nominal.C", f"expected {nx} entries")
+    _need(n.k > 0, d, "nominal.k", "must be > 0 (1/s) for a stable mu = C x")
     if n.method == "place":
-        _need(len(n.poles) == nx, src, "nominal.poles", f"place needs {nx} poles (real parts)")
-        _need(len(n.poles_im) in (0, nx), src, "nominal.poles_im", f"expected {nx} imaginary parts or none")
+        _need(len(n.poles) == nx, d, "nominal.poles", f"place needs {nx} poles (real parts)")
+        _need(len(n.poles_im) in (0, nx), d, "nominal.poles_im", f"expected {nx} imaginary parts or none")
     if n.method == "lqr":
-        _need(len(n.Q) == nx and min(n.Q) >= 0, src, "nominal.Q", f"expected {nx} non-negative diagonal weights")
-        _need(n.R > 0, src, "nominal.R", "must be > 0")
-    _need(c.sigma > 0, src, "controller.sigma", "must be > 0, (19) needs b(x) >= sigma > 0")
+        _need(len(n.Q) == nx and min(n.Q) >= 0, d, "nominal.Q", f"expected {nx} non-negative diagonal weights")
+        _need(n.R > 0, d, "nominal.R", "must be > 0")
+    _need(c.sigma > 0, d, "controller.sigma", "must be > 0, (19) needs b(x) >= sigma > 0")
     if c.switching in ("sat", "tanh"):
-        _need(c.epsilon > 0, src, "controller.epsilon", f"must be > 0 with switching {c.switching!r}")
-    _need(len(s.x0) == nx, src, "simulation.x0", f"expected {nx} entries [{states}]")
-    _need(s.horizon > 0, src, "simulation.horizon", "must be > 0 (s)")
-    _need(s.dt >= 0, src, "simulation.dt", "must be >= 0 (s); 0 chooses it")
-    _need(s.log_period > 0, src, "simulation.log_period", "must be > 0 (s)")
-    _need(s.ts >= 0, src, "simulation.ts", "must be >= 0 (s); 0 is continuous time")
-    _need(s.log_period <= s.horizon, src, "simulation.log_period", "must not exceed the horizon")
+        _need(c.epsilon > 0, d, "controller.epsilon", f"must be > 0 with switching {c.switching!r}")
+    _need(len(s.x0) == nx, d, "simulation.x0", f"expected {nx} entries [{states}]")
+    _need(s.horizon > 0, d, "simulation.horizon", "must be > 0 (s)")
+    _need(s.dt >= 0, d, "simulation.dt", "must be >= 0 (s); 0 chooses it")
+    _need(s.log_period > 0, d, "simulation.log_period", "must be > 0 (s)")
+    _need(s.ts >= 0, d, "simulation.ts", "must be >= 0 (s); 0 is continuous time")
+    _need(s.log_period <= s.horizon, d, "simulation.log_period", "must not exceed the horizon")
+    _need(s.max_steps > 0, d, "simulation.max_steps", f"must be a positive integer, got {s.max_steps}")
+    # A step coarser than the log (or the controller period) would silently be shortened to it.
+    coarsest, what = (s.ts, "simulation.ts") if 0 < s.ts < s.log_period else (s.log_period, "simulation.log_period")
+    _need(
+        s.dt <= coarsest * (1 + 1e-12),
+        d,
+        "simulation.dt",
+        f"{s.dt:g} s is coarser than {what} = {coarsest:g} s; use a step <= {coarsest:g} s (or 0 to choose it)",
+    )
     if s.ts > 0:
         _need(
             _is_multiple(s.log_period, s.ts),
-            src,
+            d,
             "simulation.log_period",
             f"must be a multiple of simulation.ts = {s.ts:g} s",
         )
     v = d.verify
-    _need(v.radius >= 0, src, "verify.radius", "must be > 0 (or 0 for the run's largest ||x||)")
-    _need(v.epsilon1 > 0, src, "verify.epsilon1", "must be > 0, (33)")
-    _need(v.epsilon2 > 0, src, "verify.epsilon2", "must be > 0, (35)")
-    _need(len(v.box) in (0, nx), src, "verify.box", f"expected {nx} half-widths or none")
+    _need(v.radius >= 0, d, "verify.radius", "must be > 0 (or 0 for the run's largest ||x||)")
+    _need(v.epsilon1 > 0, d, "verify.epsilon1", "must be > 0, (33)")
+    _need(v.epsilon2 > 0, d, "verify.epsilon2", "must be > 0, (35)")
+    _need(len(v.box) in (0, nx), d, "verify.box", f"expected {nx} half-widths or none")
     m = d.montecarlo
     for key in ("uncertainty_scale", "uncertainty_b_scale", "friction_scale", "backlash_width", "dphi_amplitude"):
         rng = getattr(m, key)
-        _need(len(rng) == 2, src, f"montecarlo.{key}", "expected [min, max]")
-        _need(rng[0] <= rng[1], src, f"montecarlo.{key}", f"min {rng[0]:g} > max {rng[1]:g}; swap them")
-    _need(len(m.x0_spread) == nx, src, "montecarlo.x0_spread", f"expected {nx} half-widths")
+        _need(len(rng) == 2, d, f"montecarlo.{key}", "expected [min, max]")
+        _need(rng[0] <= rng[1], d, f"montecarlo.{key}", f"min {rng[0]:g} > max {rng[1]:g}; swap them")
+        # Each range must stay in its key's own domain: a drawn plant is checked nowhere else.
+        floor, unit = _MC_FLOORS.get(key, (-math.inf, ""))
+        _need(
+            rng[0] >= floor,
+            d,
+            f"montecarlo.{key}",
+            f"min {rng[0]:g} is below {floor:g}{unit}, outside the domain of the drawn value; raise it to >= {floor:g}",
+        )
+    _need(len(m.x0_spread) == nx, d, "montecarlo.x0_spread", f"expected {nx} half-widths")
+    _need(
+        min(m.x0_spread, default=0.0) >= 0,
+        d,
+        "montecarlo.x0_spread",
+        f"half-widths must be >= 0, got {list(m.x0_spread)}",
+    )
+    _need(m.max_abs_u > 0, d, "montecarlo.max_abs_u", f"must be > 0 (V), got {m.max_abs_u:g}")
+    _need(m.max_settling_time > 0, d, "montecarlo.max_settling_time", f"must be > 0 (s), got {m.max_settling_time:g}")
     _need(
         len(m.row_scale) in (0, 2 * nx),
-        src,
+        d,
         "montecarlo.row_scale",
         f"expected [min1, max1, ..., min{nx}, max{nx}] or []",
     )
     for i in range(0, len(m.row_scale), 2):
         lo, hi = m.row_scale[i], m.row_scale[i + 1]
-        _need(lo <= hi, src, "montecarlo.row_scale", f"row {i // 2 + 1}: min {lo:g} > max {hi:g}; swap them")
+        _need(lo <= hi, d, "montecarlo.row_scale", f"row {i // 2 + 1}: min {lo:g} > max {hi:g}; swap them")
+
+
+#: Lowest admissible value of a Monte Carlo range (and its unit), for ranges whose key has a domain.
+_MC_FLOORS = {
+    "friction_scale": (0.0, ""),
+    "backlash_width": (0.0, " rad"),
+    "dphi_amplitude": (0.0, " rad"),
+}
 
 
 def _is_multiple(a: float, b: float) -> bool:
@@ -293,13 +349,29 @@ def load_design(path: str | Path, overrides: list[str] | dict[str, Any] | None =
     DesignError
         With a one-line message naming the file, the key and the fix.
     """
+    from hgdctl.config.shipped import resolve  # noqa: PLC0415 - the shipped folder is looked up on demand
+
     source = str(path)
+    path = resolve(path)
     try:
-        text = Path(path).read_text()
+        raw = path.read_bytes()
     except FileNotFoundError:
-        raise DesignError(source, "", "no such design file; see designs/ for examples") from None
+        from hgdctl.config.shipped import names  # noqa: PLC0415
+
+        raise DesignError(
+            source, "", f"no such design file; name a file or a shipped design ({', '.join(names())}; 'hgdctl designs')"
+        ) from None
+    except IsADirectoryError:
+        raise DesignError(source, "", "is a folder; name a design file (TOML)") from None
     except OSError as exc:
         raise DesignError(source, "", f"cannot read: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DesignError(
+            source, "", f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); save it as UTF-8"
+        ) from None
+    protect(path, "input design file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -20,17 +20,16 @@ SMOOTH = {"plant.friction": False, "plant.backlash": "none"}
 
 def export_design(design: Design, ts: float | None = None, integration: str | None = None) -> Design:
     """Return the design with the export's period and integration applied and checked."""
-    overrides: dict = {}
+    d = design
     if ts is not None:
-        overrides["simulation.ts"] = float(ts)
+        d = d.replace({"simulation.ts": float(ts)}, source="--ts")
     if integration is not None:
         if integration not in INTEGRATIONS:
             raise DesignError("--integration", "controller.integration", f"{integration!r}: use exact or euler")
-        overrides["controller.integration"] = integration
-    d = design.replace(overrides) if overrides else design
+        d = d.replace({"controller.integration": integration}, source="--integration")
     if not d.simulation.ts > 0:
         raise DesignError(
-            d.source,
+            d.source_of("simulation.ts"),
             "simulation.ts",
             "is 0 (continuous time); the C step needs a sampling period: pass --ts SECONDS (e.g. --ts 1e-5)",
         )

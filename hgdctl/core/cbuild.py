@@ -37,10 +37,26 @@ def compiler() -> str:
 
 
 def cache_dir() -> Path:
-    """Return the directory of compiled libraries."""
-    path = Path(os.environ.get("HGDCTL_CACHE", Path.home() / ".cache" / "hgdctl"))
-    path.mkdir(parents=True, exist_ok=True)
+    """Return the directory of compiled libraries (created; refused with a one-line error when unwritable)."""
+    given = os.environ.get("HGDCTL_CACHE")
+    path = Path(given) if given else Path.home() / ".cache" / "hgdctl"
+    if path in _WRITABLE:
+        return path
+    what = f"HGDCTL_CACHE: {path}" if given else f"compile cache: {path}"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise CompilerError(
+            f"{what}: cannot write the compile cache ({exc.strerror}); set HGDCTL_CACHE to a writable folder"
+        ) from None
+    _WRITABLE.add(path)
     return path
+
+
+_WRITABLE: set[Path] = set()
 
 
 def generate(functions: list[ca.Function], name: str, real: str = "double", integer: str | None = None) -> str:

@@ -45,12 +45,15 @@ from hgdctl.sim.steps import (
     AUTO_STEP_RATIO,
     AUTO_STEP_REFINEMENTS,
     DENSE_CHECK,
-    MAX_AUTO_STEP,
     MIN_AUTO_STEP,
     RK4_REAL_LIMIT,
+    check_cost,
+    check_step,
     max_spectral_radius,
     nice_floor,
+    run_cost,
 )
+from hgdctl.sim.steps import auto_step as _auto_step
 
 __all__ = [
     "AUTO_STABILITY_RATIO",
@@ -127,6 +130,8 @@ class ClosedLoop:
         self.simulation = simulation
         self.name = name
         self.source = source
+        self.origins: dict[str, str] = {}
+        """Where overridden settings came from (``--set``, ``--dt``), for the cost refusal's message."""
         self.n = plant.n
         self.n_plant = plant.params.sym.numel()
         self.n_ctrl = controller.params.sym.numel()
@@ -208,13 +213,14 @@ class ClosedLoop:
         return float(self.controller.init_function(x0, p[self.n_plant :]))
 
     def auto_step(self, x0: np.ndarray, p: np.ndarray | None = None) -> float:
-        """Accuracy step from the fastest mode at x0: |lambda| h <= AUTO_STEP_RATIO, at most MAX_AUTO_STEP.
+        """Accuracy step from the fastest mode at x0: |lambda| h <= AUTO_STEP_RATIO, within [1e-8, MAX_AUTO_STEP] s.
 
-        `run` then refines it so that |lambda| h <= AUTO_STABILITY_RATIO along the whole run.
+        The mode is the closed loop's (continuous controller) or the plant's with the input held
+        (sampled-data, `hgdctl.sim.steps.auto_step`). `run` then refines a continuous loop's step so that
+        |lambda| h <= AUTO_STABILITY_RATIO along the whole run.
         """
         p = self.parameters if p is None else p
-        rho = self.spectral_radius(x0, self.z0(x0, p), p)
-        return nice_floor(min(MAX_AUTO_STEP, AUTO_STEP_RATIO / rho))
+        return _auto_step(self, np.asarray(x0, dtype=float), np.asarray(p, dtype=float))
 
     # -- compiled run ----------------------------------------------------------------
     def library(self) -> ctypes.CDLL:
@@ -317,10 +323,15 @@ class ClosedLoop:
         sim = self.simulation
         p = np.ascontiguousarray(self.parameters if p is None else p, dtype=float)
         x0 = self._x0(x0)
+        if dt:
+            check_step(dt, sim, f"{self.source}: run")
+        if np.max(np.abs(x0)) > DIVERGENCE_BOUND:  # diverged before the first step: nothing to integrate
+            return self._diverged_at_x0(x0, p)
         # The step check concerns the continuous loop; a sampled-data loop holds u between samples.
         auto = not (dt or sim.dt) and sim.ts == 0
         check = (warn or auto) and sim.ts == 0
-        h, n_log, m, n_sub = self.timing(self.auto_step(x0, p) if auto else dt)
+        h, n_log, m, n_sub = self.timing(dt or sim.dt or self.auto_step(x0, p))
+        self._check_cost(h, n_log, m, n_sub, check)
         d = self._disturbance(disturbance, n_log)
         result, dense = self._run(p, x0, d, h, n_log, m, n_sub, check)
         if not check:
@@ -331,10 +342,11 @@ class ClosedLoop:
                 break
             # At most a factor 4 per refinement: an unstable pilot run can show spurious huge modes.
             h, n_log, m, n_sub = self.timing(nice_floor(max(h / 4, AUTO_STABILITY_RATIO / rho, MIN_AUTO_STEP)))
+            self._check_cost(h, n_log, m, n_sub, check)
             result, dense = self._run(p, x0, d, h, n_log, m, n_sub, check)
             rho = self.trajectory_radius(dense, p)
         result = dataclasses.replace(result, rho_h=rho * result.dt)
-        if warn and result.rho_h > RK4_REAL_LIMIT:
+        if warn and result.rho_h > RK4_REAL_LIMIT and math.isfinite(rho):
             warnings.warn(
                 f"{self.source}: dt = {result.dt:.3g} s is too coarse: |lambda_max| dt reaches "
                 f"{result.rho_h:.3g} along the run, beyond RK4's stability limit {RK4_REAL_LIMIT}; use "
@@ -343,6 +355,30 @@ class ClosedLoop:
                 stacklevel=2,
             )
         return result
+
+    def check_budget(self, dt: float | None = None, x0: np.ndarray | None = None, p: np.ndarray | None = None) -> None:
+        """Refuse, before anything runs, a run that would exceed ``simulation.max_steps`` or the log-memory bound."""
+        sim = self.simulation
+        x0 = self._x0(x0)
+        p = np.ascontiguousarray(self.parameters if p is None else p, dtype=float)
+        h, n_log, m, n_sub = self.timing(dt or sim.dt or self.auto_step(x0, p))
+        self._check_cost(h, n_log, m, n_sub, sim.ts == 0)
+
+    def _check_cost(self, h: float, n_log: int, m: int, n_sub: int, dense: bool) -> None:
+        """Refuse the run before it starts when its steps or logs exceed the limits (`hgdctl.sim.steps.check_cost`)."""
+        sim = self.simulation
+        k = math.gcd(n_sub, DENSE_CHECK) if dense else 1
+        steps, log_bytes = run_cost(n_log, m, n_sub, k, self.n, self.plant.nd)
+        keys = ("simulation.horizon", "simulation.dt", "simulation.log_period", "simulation.max_steps")
+        source = next((self.origins[key] for key in keys if key in self.origins), self.source)
+        check_cost(steps, log_bytes, sim.max_steps, h, sim.horizon, source)
+
+    def _diverged_at_x0(self, x0: np.ndarray, p: np.ndarray) -> SimResult:
+        """The result of a run whose initial state is already beyond `DIVERGENCE_BOUND`: one logged sample."""
+        with np.errstate(all="ignore"):
+            W = np.r_[x0, np.nan, 0.0, 0.0][None, :]
+            result = self._result(W, np.full((1, 4), np.nan), 0.0, "diverged")
+        return dataclasses.replace(result, failure_time=0.0, failure_state=x0.copy())
 
     def _result(self, W: np.ndarray, L: np.ndarray, h: float, status: str, fine: np.ndarray | None = None) -> SimResult:
         """A result from logged loop states W (N x (n + 3)) and law logs L (N x 4)."""
@@ -375,10 +411,17 @@ class ClosedLoop:
             code = lib.hgd_run_cont(_ptr(w0), _ptr(p), _ptr(dk), nl, ns, h, _ptr(W), _ptr(L))
         n = nl + 1 if code == 0 else code
         fine = W[:n]
-        status = "ok" if code == 0 and np.max(np.abs(fine[:, : self.n])) <= DIVERGENCE_BOUND else "diverged"
+        # The first row beyond the bound, or the first non-finite one (row `code`, not part of the logs).
+        beyond = np.nonzero(np.max(np.abs(fine[:, : self.n]), axis=1) > DIVERGENCE_BOUND)[0]
+        fail = int(beyond[0]) if beyond.size else (None if code == 0 else code)
+        status = "ok" if fail is None else "diverged"
         result = self._result(fine[::k], L[:n:k], h, status)
         if code == 0 and k > 1:  # quadratures at the true end of the run
             result = dataclasses.replace(result, int_u2=float(fine[-1, self.n + 1]), int_e2=float(fine[-1, self.n + 2]))
+        if fail is not None:
+            result = dataclasses.replace(
+                result, failure_time=fail * sim.log_period / k, failure_state=W[fail, : self.n].copy()
+            )
         return result, fine
 
     def run_external(

@@ -6,14 +6,22 @@ these metrics are written for e -> 0:
 - steady-state error: mean |e| over the last 10 % of the horizon (rad);
 - maximum overshoot: the largest excursion of e past zero, opposite in sign to e(0)
   (rad; 0 when e never crosses);
-- settling ("stable") time: the last time |e| leaves the band 2 % * |e(0)| (s);
+- settling ("stable") time: the last time |e| leaves the band 2 % * |e(0)| (s), provided |e|
+  then stays inside over the last 10 % of the horizon (the steady-state window): a run
+  that is inside only at its last samples has not shown that it settled. Not settled is
+  infinity everywhere: ``"inf"`` in JSON, ``> horizon`` in tables (`format_value`), beyond
+  any limit in a Monte Carlo summary;
 - sum u^2, sum e^2, max |u|: over the logged samples at the logging period;
 - int u^2 dt, int e^2 dt: integrated alongside the state (independent of logging);
 - deterioration (Table 4): (uncertain - nominal) / nominal in %.
+
+A diverged run is scored too: `metrics` returns its status with every value undefined
+(NaN) and the settling time infinite.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -22,6 +30,10 @@ import numpy as np
 SETTLING_BAND = 0.02
 #: Fraction of the horizon averaged for the steady-state error.
 STEADY_FRACTION = 0.10
+#: A run counts as settled only if |e| stays in the band over this final fraction of the horizon.
+SETTLING_DWELL = STEADY_FRACTION
+#: How a settling time that was not reached reads in tables.
+NOT_SETTLED = "> horizon"
 
 KEYS = (
     "steady_state_error",
@@ -60,7 +72,8 @@ def conventions(log_period: float | None = None) -> str:
     logging = f" at log period {log_period:g} s" if log_period else ""
     return (
         f"ss err = mean|e| over the last {STEADY_FRACTION:.0%} of the horizon; overshoot = largest excursion of e "
-        f"past 0 opposite to e(0); stable time = last exit from |e| <= {SETTLING_BAND:.0%}·|e(0)|; "
+        f"past 0 opposite to e(0); stable time = last exit from |e| <= {SETTLING_BAND:.0%}·|e(0)| "
+        f"(then inside over the last {SETTLING_DWELL:.0%}, else {NOT_SETTLED}); "
         f"Σ and max over logged samples{logging}; ∫ from quadrature states"
     )
 
@@ -74,7 +87,8 @@ class Metrics:
     max_overshoot: float
     """Largest excursion of e past 0, opposite in sign to e(0) (rad)."""
     settling_time: float
-    """Last time |e| leaves the band 2 % |e(0)| (s)."""
+    """Last time |e| leaves the band 2 % |e(0)| (s); infinite when |e| does not then stay inside
+    over the last 10 % of the horizon (not settled)."""
     sum_u2: float
     """Sum of u^2 over the logged samples (V^2)."""
     sum_e2: float
@@ -87,10 +101,19 @@ class Metrics:
     """Integral of e^2 dt (rad^2 s)."""
     log_period: float = 0.0
     """Logging period behind the sums (s)."""
+    status: str = "ok"
+    """The run's status: ``ok``, or ``diverged`` (every value NaN, the settling time infinite)."""
 
-    def as_dict(self) -> dict[str, float]:
+    def as_dict(self) -> dict[str, float | str]:
         """Return the metrics as a mapping (the JSON keys)."""
         return asdict(self)
+
+    @classmethod
+    def undefined(cls, status: str, log_period: float = 0.0) -> Metrics:
+        """The metrics of a run that did not finish (diverged): NaN, and never settled."""
+        values = {key: math.nan for key in KEYS}
+        values["settling_time"] = math.inf
+        return cls(**values, log_period=log_period, status=status)
 
 
 def regulation_metrics(
@@ -125,9 +148,11 @@ def regulation_metrics(
     if outside.size == 0:
         settling = float(time[0])
     elif outside[-1] == e.size - 1:
-        settling = float("inf")  # never settles within the horizon
+        settling = math.inf  # never settles within the horizon
     else:
         settling = float(time[outside[-1] + 1])
+    if settling > time[-1] - SETTLING_DWELL * horizon * (1 - 1e-9):
+        settling = math.inf  # inside only at the end: not shown to stay (one convention for every command)
     return Metrics(
         steady_state_error=float(np.mean(np.abs(e[tail]))),
         max_overshoot=overshoot,
@@ -142,7 +167,9 @@ def regulation_metrics(
 
 
 def metrics(result) -> Metrics:  # noqa: ANN001 - SimResult, imported lazily to keep this module standalone
-    """Return the regulation `Metrics` of a `SimResult`."""
+    """Return the regulation `Metrics` of a `SimResult` (`Metrics.undefined` when it did not finish)."""
+    if result.status != "ok":
+        return Metrics.undefined(result.status, result.log_period)
     return regulation_metrics(
         result.time, result.e, result.u, int_u2=result.int_u2, int_e2=result.int_e2, log_period=result.log_period
     )
@@ -157,11 +184,21 @@ def deterioration(nominal: Metrics, uncertain: Metrics) -> dict[str, float]:
     return out
 
 
+def format_value(key: str, value: float, digits: int = 4) -> str:
+    """One metric as a table cell: a settling time not reached reads ``> horizon``, an undefined value ``–``."""
+    if key == "settling_time" and value == math.inf:
+        return NOT_SETTLED
+    if isinstance(value, float) and math.isnan(value):
+        return "–"
+    return f"{value:.{digits}g}"
+
+
 def format_table(rows: dict[str, Metrics], keys: tuple[str, ...] = KEYS, log_period: float | None = None) -> str:
     """Return a Markdown table of metrics, conventions in the header line."""
     head = "| design | " + " | ".join(f"{LABELS[k]} ({UNITS[k]})" for k in keys) + " |"
     sep = "|---|" + "---|" * len(keys)
     lines = [f"_{conventions(log_period)}_", "", head, sep]
     for name, m in rows.items():
-        lines.append(f"| {name} | " + " | ".join(f"{getattr(m, k):.4g}" for k in keys) + " |")
+        label = name if m.status == "ok" else f"{name} ({m.status})"
+        lines.append(f"| {label} | " + " | ".join(format_value(k, getattr(m, k)) for k in keys) + " |")
     return "\n".join(lines)

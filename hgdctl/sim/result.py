@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,11 +36,15 @@ class SimResult:
     log_period : float
         Logging period (s).
     status : str
-        ``ok``, or ``diverged``: a non-finite state (the logs stop there) or |state| beyond
-        the simulator's divergence bound.
+        ``ok``, or ``diverged``: a non-finite state (the logs stop at the last finite log
+        instant) or |state| beyond the simulator's divergence bound, possibly at x0 itself.
     rho_h : float
         Largest |lambda| dt of the closed-loop Jacobian over the checked states (RK4 is
         stable below 2.785); 0 when not checked.
+    failure_time : float
+        When a diverged run first left the divergence bound or stopped being finite (s); NaN when ok.
+    failure_state : ndarray or None
+        The plant state at ``failure_time`` (may hold Inf or NaN); None when ok.
     """
 
     time: np.ndarray
@@ -59,6 +64,8 @@ class SimResult:
     rho_h: float = 0.0
     name: str = ""
     meta: dict = field(default_factory=dict)
+    failure_time: float = math.nan
+    failure_state: np.ndarray | None = None
 
     @classmethod
     def from_logs(

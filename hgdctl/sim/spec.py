@@ -4,6 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+#: Default of ``max_steps``: about 3.6 minutes of the compiled loop at the 4.6e6 RK4 steps/s measured
+#: for the paper's drive (README, Simulation), a bound that a mistyped horizon or gain cannot pass silently.
+MAX_STEPS = 1_000_000_000
+
 
 @dataclass(frozen=True)
 class SimulationSpec:
@@ -19,3 +23,5 @@ class SimulationSpec:
     """Logging period of the samples behind the sums in the metrics (s)."""
     ts: float = 0.0
     """Controller sampling period (s); 0 is the continuous-time controller."""
+    max_steps: int = MAX_STEPS
+    """Most RK4 steps one run may take; a run estimated to need more is refused before it starts."""

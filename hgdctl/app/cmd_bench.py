@@ -1,0 +1,148 @@
+"""``hgdctl bench``: speed benchmarks (options here, the measurements in `hgdctl.app.bench`).
+
+``bench cli`` is measured here: the median wall time of process starts of ``hgdctl --help``
+against ``python -c pass`` on the same interpreter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import time
+
+from hgdctl.app.options import add_design_arguments, count, positive
+from hgdctl.core.errors import HgdctlError
+
+#: Target of ``hgdctl --help`` (s): a help screen should come back faster than a person notices.
+HELP_TARGET = 0.3
+
+
+def _starts(cmd: list[str], runs: int) -> list[float]:
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        times.append(time.perf_counter() - t)
+    return times
+
+
+def bench_cli(args: argparse.Namespace) -> int:
+    """Median of N process starts of ``hgdctl --help`` against ``python -c pass``."""
+    count("--runs", args.runs)
+    _starts([sys.executable, "-c", "pass"], 1)  # warm the file cache
+    base = statistics.median(_starts([sys.executable, "-c", "pass"], args.runs))
+    hgd = statistics.median(_starts([sys.executable, "-m", "hgdctl", "--help"], args.runs))
+    print(f"python -c pass       : {base * 1e3:7.1f} ms  (median of {args.runs} process starts)")
+    print(f"hgdctl --help        : {hgd * 1e3:7.1f} ms  (python -m hgdctl --help, median of {args.runs})")
+    print(f"ratio                : {hgd / base:7.2f}   (hgdctl's own share {max(hgd - base, 0) * 1e3:.1f} ms)")
+    print(f"target               : < {HELP_TARGET:g} s: {'met' if hgd < HELP_TARGET else 'NOT met'}")
+    return 0
+
+
+def _sim(args: argparse.Namespace) -> int:
+    positive("--horizon", args.horizon, "s", "0.2")
+    positive("--dt", args.dt, "s", "1e-6")
+    positive("--rtol", args.rtol, "relative")
+    count("--repeat", args.repeat)
+    if args.dt > args.horizon:
+        raise HgdctlError(f"--dt: {args.dt:g} s exceeds --horizon {args.horizon:g} s; use a smaller step")
+    from hgdctl.app.bench import bench_sim
+
+    return bench_sim(args)
+
+
+def _export(args: argparse.Namespace) -> int:
+    count("--calls", args.calls)
+    if args.ts is not None:
+        positive("--ts", args.ts, "s", "1e-5")
+    from hgdctl.app.bench import bench_export
+
+    return bench_export(args)
+
+
+def _montecarlo(args: argparse.Namespace) -> int:
+    count("--n", args.n)
+    count("--workers", args.workers)
+    positive("--horizon", args.horizon, "s", "0.2")
+    positive("--dt", args.dt, "s", "1e-6")
+    if args.dt > args.horizon:
+        raise HgdctlError(f"--dt: {args.dt:g} s exceeds --horizon {args.horizon:g} s; use a smaller step")
+    from hgdctl.app.bench import bench_montecarlo
+
+    return bench_montecarlo(args)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``bench`` with its ``sim``, ``export``, ``montecarlo`` and ``cli`` subcommands."""
+    p = sub.add_parser(
+        "bench",
+        help="speed benchmarks, printed as ratios against same-run baselines",
+        description="Speed benchmarks; each prints ratios against baselines measured in the same run.",
+    )
+    bsub = p.add_subparsers(dest="bench", metavar="BENCH")
+    bsub.required = True
+    b = bsub.add_parser(
+        "sim",
+        help="compiled closed loop vs input_output_response and hand-written C",
+        description=(
+            "Time the paper's QISMC closed loop: hgdctl's compiled run, control.input_output_response (RK45) on "
+            "the same right-hand side, and a hand-written C RK4 loop of the same model; print the ratios."
+        ),
+    )
+    b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
+    b.add_argument("--dt", type=float, default=1e-6, metavar="SECONDS", help="RK4 step (default %(default)s)")
+    b.add_argument("--rtol", type=float, default=1e-8, help="RK45 relative tolerance of the baseline (default 1e-8)")
+    b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
+    b.add_argument("--skip-baseline", action="store_true", help="skip the slow input_output_response run")
+    b.set_defaults(handler=_sim)
+
+    b = bsub.add_parser(
+        "export",
+        help="ns per exported step call: C loop, hand-written C, Python",
+        description=(
+            "Time <name>_step in a tight C loop against a hand-written C QISMC law compiled in the same run, and "
+            "the same step called from Python (CasADi Function, compiled C through ctypes)."
+        ),
+    )
+    add_design_arguments(b)
+    b.add_argument("--ts", type=float, default=None, metavar="SECONDS", help="sampling period (default 1e-5 if unset)")
+    b.add_argument(
+        "--calls", type=int, default=1_000_000, metavar="N", help="calls per C timing (default: %(default)s)"
+    )
+    b.set_defaults(handler=_export)
+
+    b = bsub.add_parser(
+        "montecarlo",
+        help="Monte Carlo throughput: local pool vs hand-written C on the same cores, and through Dask",
+        description=(
+            "Simulations per second of the paper's QISMC campaign on W cores, against a hand-written C RK4 loop "
+            "of the same model on the same cores, and the per-run cost through Dask."
+        ),
+    )
+    b.add_argument("--n", type=int, default=32, metavar="N", help="runs per measurement (default %(default)s)")
+    b.add_argument(
+        "--workers", type=int, default=2, metavar="W", help="processes / threads on each side (default %(default)s)"
+    )
+    b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
+    b.add_argument("--dt", type=float, default=1e-6, metavar="SECONDS", help="RK4 step (default %(default)s)")
+    b.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="Dask scheduler (default: a LocalCluster of --workers processes)",
+    )
+    b.add_argument("--no-dask", action="store_true", help="skip the Dask measurement")
+    b.set_defaults(handler=_montecarlo)
+
+    b = bsub.add_parser(
+        "cli",
+        help="start-up time of 'hgdctl --help' against 'python -c pass'",
+        description=(
+            "Median wall time of N process starts of 'hgdctl --help' (python -m hgdctl --help on this interpreter) "
+            f"against 'python -c pass', and their ratio (target: under {HELP_TARGET:g} s)."
+        ),
+    )
+    b.add_argument("--runs", type=int, default=10, metavar="N", help="process starts of each (default %(default)s)")
+    b.set_defaults(handler=bench_cli)
