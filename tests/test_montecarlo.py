@@ -345,7 +345,7 @@ def test_min_above_max_is_rejected(tmp_path: Path, capsys: pytest.CaptureFixture
         == 2
     )
     err = capsys.readouterr().err.strip()
-    assert err == f"hgdctl: error: {DESIGN}: montecarlo.friction_scale: min 1.2 > max 0.8; swap them"
+    assert err == "hgdctl: error: --set: montecarlo.friction_scale: min 1.2 > max 0.8; swap them"
     assert not out.exists()
 
 

@@ -19,6 +19,8 @@ EXPM_RTOL = 1e-8
 ORDER_TOL = 0.3
 #: Halving dt must change the converging metrics by less than this (relative).
 CONVERGENCE_RTOL = 5e-3
+#: Sampled-data exact surface update: max |s| relative to max x'x/2 (measured 3.6e-7).
+SAMPLED_S_RTOL = 1e-6
 #: Relative agreement of CasADi's ds/dt with the paper's (38).
 SDOT_RTOL = 1e-9
 
@@ -92,12 +94,18 @@ def test_qismc_keeps_s_at_zero_on_the_linear_nominal_plant() -> None:
 
 
 def test_sampled_exact_prediction_keeps_s_small_and_euler_drifts() -> None:
-    """On the nominal plant at Ts = 1e-5 the exact update keeps s ~ 0, Euler does not."""
+    """On the nominal plant at Ts = 1e-5 the exact update keeps s ~ 0, Euler does not.
+
+    s = x'x/2 - z cancels two numbers of order max x'x/2 (2.8e6 here): "small" is relative to that.
+    The plant is integrated at the step of its own stiffness (1e-5 s, one RK4 step per sample).
+    """
     base = [*LINEAR, "simulation.ts=1e-5"]
     exact = closed_loop(Design().replace(base)).run()
     euler = closed_loop(Design().replace([*base, 'controller.integration="euler"'])).run()
-    assert np.max(np.abs(exact.s)) < 1e-2
-    assert np.max(np.abs(euler.s)) > 1e6
+    scale = np.max(0.5 * np.sum(exact.states**2, axis=0))
+    assert exact.dt == pytest.approx(1e-5)
+    assert np.max(np.abs(exact.s)) < SAMPLED_S_RTOL * scale
+    assert np.max(np.abs(euler.s)) > scale
     assert metrics(exact).max_overshoot == pytest.approx(0.0467, abs=5e-4)
 
 

@@ -186,18 +186,20 @@ def open_folder(out: Path, identity: dict[str, str], resume: bool) -> sqlite3.Co
     """Open (or create) the campaign database in ``out`` after checking it holds this campaign."""
     path = out / DATABASE
     if path.exists():
-        db = None
+        # Read-only first: a file that is not this kind of database is refused untouched.
         try:
-            db = connect(path)
-            held = identity_of(db)
-            finished(db)  # the runs table must be readable too
+            ro = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+            try:
+                held = identity_of(ro)
+                finished(ro)  # the runs table must be readable too
+            finally:
+                ro.close()
         except sqlite3.DatabaseError as exc:
-            if db is not None:
-                db.close()
             raise CampaignError(
                 f"--out: {out}: {DATABASE} is not a readable campaign database ({exc}); "
                 "choose another --out, or delete the file to start over"
             ) from None
+        db = connect(path)
         if held != identity:
             db.close()
             diff = [k for k in ("digest", "seed", "n") if held.get(k) != identity[k]]

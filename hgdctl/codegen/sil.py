@@ -17,7 +17,6 @@ import casadi as ca
 import numpy as np
 
 from hgdctl.codegen.export import CompiledExport
-from hgdctl.core.errors import HgdctlError
 from hgdctl.sim.closedloop import ClosedLoop
 from hgdctl.sim.metrics import KEYS, Metrics, format_value, metrics
 from hgdctl.sim.result import SimResult
@@ -36,6 +35,8 @@ RANDOM_TOL_DOUBLE = 1e-12
 RANDOM_TOL_FLOAT = 5e-4
 #: Random states of the step check.
 RANDOM_POINTS = 500
+#: Outputs of the step compared at the random states.
+_STEP_OUTPUTS = ("u", "z_next", "s", "u0", "u1")
 
 
 @dataclass(frozen=True)
@@ -91,7 +92,7 @@ class SilReport:
         rnd = max(self.random_err.values())
         lines = [
             f"{self.name} ({self.real}): SIL check {verdict} over {self.samples} samples, C run {self.status}, "
-            f"scenario {self.scenario}",
+            f"Python run {self.metrics_py.status}, scenario {self.scenario}",
             f"  closed loop: max rel diff u {self.rel_u:.3g}, x {self.rel_x:.3g} (tolerance {self.tol_sil:g})",
             f"  step vs symbolic at {RANDOM_POINTS} random states: max rel diff {rnd:.3g} (tolerance "
             f"{self.tol_random:g})",
@@ -117,8 +118,8 @@ def run_c(loop: ClosedLoop, compiled: CompiledExport) -> tuple[SimResult, int]:
     st = c.State()
     xr = (c.real * c.nx)(*[float(v) for v in x0.astype(c.dtype)])
     rc = c.init_fn(ctypes.byref(st), xr)
-    if rc != 0:
-        raise HgdctlError(f"{c.exported.name}_init returned {rc} at simulation.x0")
+    if rc != 0:  # the C refuses x0 (e.g. ERR_RANGE): a result, as a run that diverged at once
+        return loop.diverged_result(x0, f"init returned {rc}"), 0
     result, samples, _ = loop.run_external(c.adapter, ctypes.addressof(st), z0=float(st.z), x0=x0)
     return result, samples
 
@@ -164,7 +165,7 @@ def random_step_check(
             continue
         out[:, i] = [u.value, st.z, st.s, st.u0, st.u1]
     errs = {}
-    for k, nm in enumerate(("u", "z_next", "s", "u0", "u1")):
+    for k, nm in enumerate(_STEP_OUTPUTS):
         scale = max(float(np.max(np.abs(sym[k]))), np.finfo(float).tiny)
         d = np.abs(out[k] - sym[k])
         errs[nm] = math.inf if not np.all(np.isfinite(d)) else float(np.max(d) / scale)
@@ -187,7 +188,8 @@ def check(loop: ClosedLoop, compiled: CompiledExport, scenario: str = "design") 
     res_c, samples = run_c(loop, compiled)
     rel_u = _rel(res_c.u, py.u)
     rel_x = _rel(res_c.states, py.states)
-    rnd = random_step_check(loop, compiled, py)
+    # The random states are drawn from the reference run's box: there is none when it did not finish.
+    rnd = random_step_check(loop, compiled, py) if py.status == "ok" else dict.fromkeys(_STEP_OUTPUTS, math.nan)
     mc, mp = metrics(res_c), metrics(py)
     mrel, floor = {}, []
     for k in KEYS:

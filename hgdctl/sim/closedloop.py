@@ -326,7 +326,7 @@ class ClosedLoop:
         if dt:
             check_step(dt, sim, f"{self.source}: run")
         if np.max(np.abs(x0)) > DIVERGENCE_BOUND:  # diverged before the first step: nothing to integrate
-            return self._diverged_at_x0(x0, p)
+            return self.diverged_result(x0)
         # The step check concerns the continuous loop; a sampled-data loop holds u between samples.
         auto = not (dt or sim.dt) and sim.ts == 0
         check = (warn or auto) and sim.ts == 0
@@ -373,11 +373,12 @@ class ClosedLoop:
         source = next((self.origins[key] for key in keys if key in self.origins), self.source)
         check_cost(steps, log_bytes, sim.max_steps, h, sim.horizon, source)
 
-    def _diverged_at_x0(self, x0: np.ndarray, p: np.ndarray) -> SimResult:
-        """The result of a run whose initial state is already beyond `DIVERGENCE_BOUND`: one logged sample."""
+    def diverged_result(self, x0: np.ndarray, status: str = "diverged") -> SimResult:
+        """The result of a run that fails at x0 (beyond `DIVERGENCE_BOUND`, or a controller refusing it): one sample."""
+        x0 = np.asarray(x0, dtype=float)
         with np.errstate(all="ignore"):
             W = np.r_[x0, np.nan, 0.0, 0.0][None, :]
-            result = self._result(W, np.full((1, 4), np.nan), 0.0, "diverged")
+            result = self._result(W, np.full((1, 4), np.nan), 0.0, status)
         return dataclasses.replace(result, failure_time=0.0, failure_state=x0.copy())
 
     def _result(self, W: np.ndarray, L: np.ndarray, h: float, status: str, fine: np.ndarray | None = None) -> SimResult:

@@ -1,0 +1,546 @@
+"""The bad-input and bad-output battery: every command, every way its inputs and outputs can be wrong.
+
+Each case runs one command line in an empty working folder and requires exactly one line
+``hgdctl: error: SOURCE: KEY: what and how to fix`` on stderr naming the real source (the
+option, ``--set``, the file), exit code 2, no traceback, and nothing written: the folder holds
+the same files afterwards (no leftovers under temporary names either), inputs unchanged.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sqlite3
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from hgdctl.app.cli import main
+
+DESIGNS = Path(__file__).resolve().parent.parent / "designs"
+#: A place no file can be created in, whoever runs the tests (root included).
+UNWRITABLE = "/proc/hgdctl-test"
+#: A short run of the SMC paper design, for the cases that get as far as running.
+SHORT = ["--set", "simulation.horizon=0.002"]
+#: The refusal of an unreachable scheduler must come well within its timeout (s).
+SCHEDULER_TIMEOUT = 5.0
+
+
+@dataclass(frozen=True)
+class Case:
+    """One bad command line: its arguments ({d} is the design file, {w} the working folder) and the message."""
+
+    id: str
+    argv: tuple[str, ...]
+    message: tuple[str, ...]
+    setup: Callable[[Path], None] | None = None
+    env: dict[str, str] = field(default_factory=dict)
+
+
+def _write(name: str, text: str | bytes) -> Callable[[Path], None]:
+    def setup(w: Path) -> None:
+        (w / name).write_bytes(text.encode() if isinstance(text, str) else text)
+
+    return setup
+
+
+def _mkdir(name: str) -> Callable[[Path], None]:
+    return lambda w: (w / name).mkdir()
+
+
+def _corrupt_campaign(w: Path) -> None:
+    (w / "mc").mkdir()
+    (w / "mc" / "campaign.sqlite").write_bytes(b"this is not a database" * 100)
+
+
+def _foreign_campaign(w: Path) -> None:
+    (w / "mc").mkdir()
+    db = sqlite3.connect(w / "mc" / "campaign.sqlite")
+    db.execute("CREATE TABLE other (x)")
+    db.commit()
+    db.close()
+
+
+D = ("{d}",)
+CASES = [
+    # -- design files: unreadable, undecodable, unparsable, invalid -----------------------------
+    Case("file-missing", ("simulate", "nope.toml"), ("nope.toml: no such design file", "paper-qismc")),
+    Case("file-folder", ("simulate", "sub"), ("sub: is a folder; name a design file",), _mkdir("sub")),
+    Case(
+        "file-utf8",
+        ("simulate", "bin.toml"),
+        ("bin.toml: not UTF-8 text (byte 0xff", "save it as UTF-8"),
+        _write("bin.toml", b"name = 'x'\n\xff\xfe\n"),
+    ),
+    Case("file-toml", ("simulate", "bad.toml"), ("bad.toml: TOML syntax error",), _write("bad.toml", "[plant\n")),
+    Case(
+        "file-name-lead",
+        ("simulate", "n.toml"),
+        ("n.toml: name: '_x' cannot prefix C symbols",),
+        _write("n.toml", "name = '_x'\n"),
+    ),
+    Case(
+        "file-name-trail",
+        ("simulate", "n.toml"),
+        ("n.toml: name: 'x_' cannot prefix C symbols",),
+        _write("n.toml", "name = 'x_'\n"),
+    ),
+    Case(
+        "file-name-double",
+        ("simulate", "n.toml"),
+        ("n.toml: name: 'a__b' cannot prefix C symbols",),
+        _write("n.toml", "name = 'a__b'\n"),
+    ),
+    Case(
+        "file-name-300",
+        ("simulate", "n.toml"),
+        ("n.toml: name:", "has 300 characters; use at most 63"),
+        _write("n.toml", f"name = '{'a' * 300}'\n"),
+    ),
+    Case(
+        "file-dt-coarse",
+        ("simulate", "dt.toml"),
+        ("dt.toml: simulation.dt: 0.001 s is coarser than simulation.log_period",),
+        _write("dt.toml", "[simulation]\ndt = 1e-3\n"),
+    ),
+    Case(
+        "file-seed",
+        ("simulate", "s.toml"),
+        ("s.toml: plant.dphi_seed: must be a non-negative integer, got -3",),
+        _write("s.toml", "[plant]\ndphi_seed = -3\n"),
+    ),
+    Case(
+        "file-mc-friction",
+        ("montecarlo", "m.toml", "--n", "2", "--out", "mc"),
+        ("m.toml: montecarlo.friction_scale: min -0.5 is below 0",),
+        _write("m.toml", "[montecarlo]\nfriction_scale = [-0.5, 1.0]\n"),
+    ),
+    Case(
+        "file-max-steps",
+        ("simulate", "x.toml"),
+        ("x.toml: simulation.max_steps: must be a positive integer",),
+        _write("x.toml", "[simulation]\nmax_steps = 0\n"),
+    ),
+    # -- --set: values outside a key's domain, blamed on --set ---------------------------------
+    Case("set-name-double", ("simulate", *D, "--set", "name=a__b"), ("--set: name: 'a__b' cannot prefix C symbols",)),
+    Case("set-name-300", ("simulate", *D, "--set", f"name={'b' * 300}"), ("--set: name:", "has 300 characters")),
+    Case(
+        "set-seed", ("simulate", *D, "--set", "plant.dphi_seed=-1"), ("--set: plant.dphi_seed: must be a non-negative",)
+    ),
+    Case(
+        "set-choice",
+        ("simulate", *D, "--set", "controller.kind=zzz"),
+        ("--set: controller.kind: 'zzz' is not one of none, smc, ismc, qismc",),
+    ),
+    Case(
+        "set-choice-close",
+        ("simulate", *D, "--set", "controller.kind=qsmc"),
+        ("--set: controller.kind: 'qsmc' is not one of", "did you mean 'qismc'?"),
+    ),
+    Case(
+        "set-type", ("simulate", *D, "--set", "controller.sigma=big"), ("--set: controller.sigma: expected a number",)
+    ),
+    Case("set-sigma", ("simulate", *D, "--set", "controller.sigma=0"), ("--set: controller.sigma: must be > 0",)),
+    Case(
+        "set-x0-nan",
+        ("simulate", *D, "--set", "simulation.x0=[nan, 0, 0, 0]"),
+        ("--set: simulation.x0[0]: must be finite",),
+    ),
+    Case(
+        "set-syntax",
+        ("simulate", *D, "--set", "controller.sigma"),
+        ("--set: controller.sigma: expected section.key=VALUE",),
+    ),
+    Case(
+        "set-literal",
+        ("simulate", *D, "--set", "controller.sigma=[1,"),
+        ("--set: controller.sigma: '[1,' is not a TOML literal",),
+    ),
+    Case(
+        "set-dt-coarse", ("simulate", *D, "--set", "simulation.dt=1e-3"), ("--set: simulation.dt: 0.001 s is coarser",)
+    ),
+    Case(
+        "set-horizon-cost",
+        ("simulate", *D, "--set", "simulation.horizon=1e6"),
+        ("--set: simulation.max_steps: the run needs 1e+11 RK4 steps", "raise simulation.max_steps"),
+    ),
+    Case(
+        "set-log-memory",
+        (
+            "simulate",
+            *D,
+            "--set",
+            "simulation.horizon=2e3",
+            "--set",
+            "simulation.log_period=1e-5",
+            "--set",
+            "simulation.max_steps=100000000000",
+        ),
+        ("--set: simulation.log_period: the run's logs would take", "GiB, beyond the 1 GiB bound"),
+    ),
+    Case(
+        "set-max-steps",
+        ("simulate", *D, "--set", "simulation.max_steps=100"),
+        ("--set: simulation.max_steps: the run needs 200 RK4 steps", "beyond simulation.max_steps = 100"),
+    ),
+    Case(
+        "set-mc-backlash",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--set", "montecarlo.backlash_width=[-1e-3, 1e-3]"),
+        ("--set: montecarlo.backlash_width: min -0.001 is below 0",),
+    ),
+    Case(
+        "set-mc-spread",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--set", "montecarlo.x0_spread=[0, 0, -0.01, 0]"),
+        ("--set: montecarlo.x0_spread: half-widths must be >= 0",),
+    ),
+    Case(
+        "set-mc-max-u",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--set", "montecarlo.max_abs_u=-1"),
+        ("--set: montecarlo.max_abs_u: must be > 0 (V)",),
+    ),
+    Case(
+        "set-mc-settling",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--set", "montecarlo.max_settling_time=0"),
+        ("--set: montecarlo.max_settling_time: must be > 0 (s)",),
+    ),
+    Case(
+        "set-mc-swap",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--set", "montecarlo.friction_scale=[1.2, 0.8]"),
+        ("--set: montecarlo.friction_scale: min 1.2 > max 0.8; swap them",),
+    ),
+    # -- command-line options: blamed on the option ---------------------------------------------
+    Case("dt-negative", ("simulate", *D, "--dt=-1e-6"), ("--dt: simulation.dt: must be >= 0",)),
+    Case("dt-inf", ("simulate", *D, "--dt", "inf"), ("--dt: simulation.dt: must be finite, got inf",)),
+    Case("dt-nan", ("simulate", *D, "--dt", "nan"), ("--dt: simulation.dt: must be finite, got nan",)),
+    Case(
+        "dt-coarse",
+        ("simulate", *D, "--dt", "1e-3"),
+        ("--dt: simulation.dt: 0.001 s is coarser than simulation.log_period = 0.0001 s",),
+    ),
+    Case("dt-cost", ("simulate", *D, "--dt", "1e-12"), ("--dt: simulation.max_steps: the run needs 2e+09 RK4 steps",)),
+    Case("dt-text", ("simulate", *D, "--dt", "fast"), ("--dt: invalid float value: 'fast'", "hgdctl simulate --help")),
+    Case("ts-nan", ("export", *D, "-o", "out", "--ts", "nan"), ("--ts: simulation.ts: must be finite",)),
+    Case("ts-negative", ("export", *D, "-o", "out", "--ts=-1e-5"), ("--ts: simulation.ts: must be >= 0",)),
+    Case("ts-zero", ("export", *D, "-o", "out", "--ts", "0"), ("--ts: simulation.ts: is 0 (continuous time)",)),
+    Case(
+        "export-ts-report", ("report", *D, "-o", "r.html", "--export-ts", "nan"), ("--export-ts: must be a positive",)
+    ),
+    Case("safety", ("verify", *D, "--suggest", "s.toml", "--safety", "0.5"), ("--safety: must be >= 1",)),
+    Case(
+        "mc-n", ("montecarlo", *D, "--n", "0", "--out", "mc"), ("--n: the number of runs must be a positive integer",)
+    ),
+    Case("mc-seed", ("montecarlo", *D, "--n", "2", "--out", "mc", "--seed", "-1"), ("--seed: must be a non-negative",)),
+    Case(
+        "mc-workers",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--workers", "0"),
+        ("--workers: must be a positive",),
+    ),
+    Case("mc-batch", ("montecarlo", *D, "--n", "2", "--out", "mc", "--batch", "0"), ("--batch: must be a positive",)),
+    Case(
+        "mc-scheduler-garbage",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--scheduler", "garbage"),
+        ("--scheduler: 'garbage' is not a scheduler address; pass tcp://HOST:PORT",),
+    ),
+    Case(
+        "mc-scheduler-down",
+        (
+            "montecarlo",
+            *D,
+            "--n",
+            "2",
+            "--out",
+            "mc",
+            "--scheduler",
+            "tcp://127.0.0.1:9",
+            "--timeout",
+            str(SCHEDULER_TIMEOUT),
+        ),
+        ("--scheduler: cannot reach the Dask scheduler at tcp://127.0.0.1:9 within 5 s", "dask scheduler"),
+    ),
+    Case(
+        "mc-timeout",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--scheduler", "tcp://127.0.0.1:9", "--timeout", "0"),
+        ("--timeout: must be a positive number of seconds",),
+    ),
+    Case("bench-sim-dt0", ("bench", "sim", "--dt", "0"), ("--dt: must be a positive, finite number (s), got 0.0",)),
+    Case("bench-sim-dtnan", ("bench", "sim", "--dt", "nan"), ("--dt: must be a positive, finite number",)),
+    Case("bench-sim-horizon", ("bench", "sim", "--horizon", "-1"), ("--horizon: must be a positive",)),
+    Case(
+        "bench-sim-dt-horizon",
+        ("bench", "sim", "--horizon", "1e-6", "--dt", "1e-3"),
+        ("--dt: 0.001 s exceeds --horizon",),
+    ),
+    Case("bench-sim-repeat", ("bench", "sim", "--repeat", "0"), ("--repeat: must be a positive integer",)),
+    Case("bench-mc-n", ("bench", "montecarlo", "--n", "0"), ("--n: must be a positive integer",)),
+    Case("bench-mc-dt", ("bench", "montecarlo", "--dt", "inf"), ("--dt: must be a positive, finite number",)),
+    Case("bench-export-calls", ("bench", "export", *D, "--calls", "0"), ("--calls: must be a positive integer",)),
+    Case("bench-cli-runs", ("bench", "cli", "--runs", "0"), ("--runs: must be a positive integer",)),
+    Case("missing-option", ("export", *D), ("the following arguments are required: -o/--out",)),
+    Case("unknown-command", ("simulat", *D), ("invalid choice: 'simulat'",)),
+    # -- output paths: folders, files where folders are meant, unwritable, inputs ------------------
+    Case(
+        "simulate-json-dir",
+        ("simulate", *D, "--json", "sub"),
+        ("--json: sub: is a folder; name a file",),
+        _mkdir("sub"),
+    ),
+    Case(
+        "simulate-json-proc",
+        ("simulate", *D, "--json", f"{UNWRITABLE}/m.json"),
+        ("--json: /proc/hgdctl-test/m.json: cannot write in /proc",),
+    ),
+    Case(
+        "simulate-plot-proc",
+        ("simulate", *D, "--json", "ok.json", "--plot", f"{UNWRITABLE}.png"),
+        ("--plot: /proc/hgdctl-test.png: cannot write in /proc",),
+    ),
+    Case(
+        "simulate-plot-suffix",
+        ("simulate", *D, "--plot", "e.pdf"),
+        ("--plot: e.pdf: the plot is PNG; name the file FILE.png",),
+    ),
+    Case("simulate-json-input", ("simulate", *D, "--json", "{d}"), ("--json: ", "is the input design file", "--force")),
+    Case(
+        "simulate-json-under-file",
+        ("simulate", *D, "--json", "f.txt/m.json"),
+        ("--json: f.txt/m.json:", "f.txt is a file, not a folder"),
+        _write("f.txt", "x"),
+    ),
+    Case("verify-json-dir", ("verify", *D, "--json", "sub"), ("--json: sub: is a folder",), _mkdir("sub")),
+    Case(
+        "verify-suggest-input",
+        ("verify", *D, "--suggest", "{d}"),
+        ("--suggest: ", "is the input design file", "--force"),
+    ),
+    Case("verify-json-input", ("verify", *D, "--json", "{d}"), ("--json: ", "is the input design file")),
+    Case(
+        "verify-json-suggest",
+        ("verify", *D, "--json", "a.toml", "--suggest", "a.toml"),
+        ("--suggest: a.toml: is also the --json file",),
+    ),
+    Case(
+        "export-out-file",
+        ("export", *D, "-o", "f.txt", "--ts", "1e-5"),
+        ("-o: f.txt: is a file, not a folder",),
+        _write("f.txt", "x"),
+    ),
+    Case(
+        "export-out-proc",
+        ("export", *D, "-o", UNWRITABLE, "--ts", "1e-5"),
+        ("-o: /proc/hgdctl-test: cannot write in /proc",),
+    ),
+    Case(
+        "compare-out-file",
+        ("compare", *D, "--out", "f.txt"),
+        ("--out: f.txt: is a file, not a folder",),
+        _write("f.txt", "x"),
+    ),
+    Case(
+        "compare-out-proc", ("compare", *D, "--out", UNWRITABLE), ("--out: /proc/hgdctl-test: cannot write in /proc",)
+    ),
+    Case("compare-bad-second", ("compare", *D, "missing.toml"), ("missing.toml: no such design file",)),
+    Case(
+        "reproduce-out-file",
+        ("reproduce", "--out", "f.txt"),
+        ("--out: f.txt: is a file, not a folder",),
+        _write("f.txt", "x"),
+    ),
+    Case(
+        "reproduce-out-proc", ("reproduce", "--out", UNWRITABLE), ("--out: /proc/hgdctl-test: cannot write in /proc",)
+    ),
+    Case("reproduce-designs", ("reproduce", "--designs", "nowhere"), ("--designs: nowhere: no such folder",)),
+    Case("report-suffix", ("report", *D, "-o", "r.txt"), ("-o: r.txt: the report is HTML; name the file FILE.html",)),
+    Case("report-dir", ("report", *D, "-o", "r.html"), ("-o: r.html: is a folder",), _mkdir("r.html")),
+    Case(
+        "report-proc",
+        ("report", *D, "-o", f"{UNWRITABLE}.html"),
+        ("-o: /proc/hgdctl-test.html: cannot write in /proc",),
+    ),
+    Case(
+        "mc-out-file",
+        ("montecarlo", *D, "--n", "2", "--out", "f.txt"),
+        ("--out: f.txt: is a file, not a folder",),
+        _write("f.txt", "x"),
+    ),
+    Case(
+        "mc-out-proc",
+        ("montecarlo", *D, "--n", "2", "--out", UNWRITABLE),
+        ("--out: /proc/hgdctl-test: cannot write in /proc",),
+    ),
+    Case(
+        "mc-cost",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--set", "simulation.horizon=1e6"),
+        ("--set: simulation.max_steps: the run needs",),
+    ),
+    # -- corrupt stores ---------------------------------------------------------------------------
+    Case(
+        "mc-corrupt",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--resume"),
+        ("--out: mc: campaign.sqlite is not a readable campaign database", "delete the file"),
+        _corrupt_campaign,
+    ),
+    Case(
+        "mc-foreign",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--resume"),
+        ("--out: mc: campaign.sqlite is not a readable campaign database",),
+        _foreign_campaign,
+    ),
+    # -- the shipped designs' copy ------------------------------------------------------------------
+    Case(
+        "designs-unknown",
+        ("designs", "copy", "paper-qsmc"),
+        ("designs copy: paper-qsmc: not a shipped design; use one of",),
+    ),
+    Case(
+        "designs-exists",
+        ("designs", "copy", "paper-smc"),
+        ("designs copy: paper-smc.toml: exists", "--force"),
+        _write("paper-smc.toml", "# mine\n"),
+    ),
+    Case(
+        "designs-proc", ("designs", "copy", "paper-smc", UNWRITABLE), ("DIR: /proc/hgdctl-test: cannot write in /proc",)
+    ),
+]
+
+
+def _tree(root: Path) -> dict[str, str]:
+    """Every file and folder under ``root`` (hidden ones too), with a digest of each file's content."""
+    out = {}
+    for p in sorted(root.rglob("*")):
+        out[str(p.relative_to(root))] = hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "/"
+    return out
+
+
+@pytest.fixture
+def work(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """An empty working folder holding one design file (the SMC paper design, 2 ms)."""
+    w = tmp_path / "work"
+    w.mkdir()
+    text = (DESIGNS / "paper-smc.toml").read_text().replace("horizon = 0.2", "horizon = 0.002")
+    assert "horizon = 0.002" in text
+    (w / "design.toml").write_text(text)
+    monkeypatch.chdir(w)
+    return w
+
+
+def _one_error_line(code: int, err: str, message: tuple[str, ...]) -> str:
+    assert code == 2, err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    line = lines[0]
+    assert line.startswith("hgdctl: error: "), line
+    for part in message:
+        assert part in line, (part, line)
+    return line
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_bad_input_is_one_line_exit_2_nothing_written(
+    case: Case, work: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if case.setup is not None:
+        case.setup(work)
+    for key, value in case.env.items():
+        monkeypatch.setenv(key, value)
+    before = _tree(work)
+    argv = [a.replace("{d}", str(work / "design.toml")) for a in case.argv]
+    t0 = time.perf_counter()
+    with pytest.raises(SystemExit) if case.id in ("dt-text", "missing-option", "unknown-command") else _nothing():
+        code = main(argv)
+    elapsed = time.perf_counter() - t0
+    if case.id in ("dt-text", "missing-option", "unknown-command"):
+        code = 2
+    _, err = capsys.readouterr()
+    _one_error_line(code, err, tuple(m.replace("{w}", str(work)) for m in case.message))
+    assert _tree(work) == before, "something was written, moved or changed"
+    if case.id == "mc-scheduler-down":
+        assert elapsed < SCHEDULER_TIMEOUT + 1.0
+
+
+class _nothing:  # noqa: N801 - a null context manager that reads like pytest.raises at the call site
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+def test_every_command_is_in_the_battery() -> None:
+    from hgdctl.app.cli import parser
+
+    sub = next(a for a in parser()._actions if a.dest == "command")
+    commands = set(sub.choices)  # type: ignore[arg-type]
+    covered = {c.argv[0] for c in CASES}
+    assert commands <= covered, commands - covered
+
+
+def test_unwritable_compile_cache_is_one_line(work: Path) -> None:
+    """A fresh process (no library loaded yet) with HGDCTL_CACHE where nothing can be written."""
+    env = dict(os.environ, HGDCTL_CACHE=f"{UNWRITABLE}/cache", PYTHONPATH=os.pathsep.join(sys.path))
+    before = _tree(work)
+    proc = subprocess.run(
+        [sys.executable, "-m", "hgdctl", "simulate", "design.toml", "--json", "m.json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=work,
+    )
+    _one_error_line(
+        proc.returncode,
+        proc.stderr,
+        ("HGDCTL_CACHE: /proc/hgdctl-test/cache: cannot write the compile cache", "set HGDCTL_CACHE to a writable"),
+    )
+    assert _tree(work) == before
+
+
+def test_an_input_is_overwritten_only_with_force(work: Path, capsys: pytest.CaptureFixture) -> None:
+    design = work / "design.toml"
+    assert main(["simulate", str(design), "--json", str(design), "--force"]) == 0
+    capsys.readouterr()
+    assert '"steady_state_error"' in design.read_text()  # the user asked for it
+
+
+def test_export_into_the_folder_of_its_own_input_is_refused_at_the_last_moment(
+    work: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """The export's files are known only once the design is read: a design file that is one of them
+    (here paper_smc.json, TOML inside) is caught when the file is staged, and nothing is written."""
+    src = (work / "design.toml").read_text()
+    (work / "design.toml").unlink()
+    (work / "paper_smc.json").write_text(src)
+    before = _tree(work)
+    code = main(["export", "paper_smc.json", "-o", ".", "--ts", "1e-5"])
+    _, err = capsys.readouterr()
+    _one_error_line(code, err, ("-o: ", "paper_smc.json: is the input design file", "--force"))
+    assert _tree(work) == before
+
+
+def test_a_failing_campaign_leaves_no_database(work: Path, capsys: pytest.CaptureFixture, monkeypatch) -> None:
+    """A campaign that fails before storing a run removes the database and the folder it created."""
+    from hgdctl.campaigns import runner
+    from hgdctl.core.errors import HgdctlError
+
+    def boom(*args: object, **kwargs: object) -> None:
+        raise HgdctlError("--workers: the pool could not start (test)")
+
+    monkeypatch.setattr(runner, "run_local", boom)
+    before = _tree(work)
+    code = main(["montecarlo", "design.toml", "--n", "2", "--out", "mc", "--quiet"])
+    _, err = capsys.readouterr()
+    _one_error_line(code, err, ("--workers: the pool could not start",))
+    assert _tree(work) == before and not (work / "mc").exists()
+
+
+def test_an_export_check_that_diverges_exits_1_without_traceback(work: Path, capsys: pytest.CaptureFixture) -> None:
+    code = main(
+        ["export", "design.toml", "-o", "out", "--ts", "1e-5", "--check", "--set", "simulation.x0=[1e300, 0, 0, 0]"]
+    )
+    out, err = capsys.readouterr()
+    assert code == 1 and "Traceback" not in err
+    assert "SIL check FAIL" in out and "diverged" in out
