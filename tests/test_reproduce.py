@@ -64,3 +64,16 @@ def test_compare_reproduces_table2_row_by_row(reproduced: Path, tmp_path: Path) 
     for kind in KINDS:
         for key in KEYS:
             assert rows[f"paper_{kind}"][key] == table2[kind][key], (kind, key)
+
+
+def test_reproduce_scores_settling_as_simulate_does(reproduced: Path, tmp_path: Path, capsys) -> None:
+    """The same run, the same settling value (the one convention, tests/test_settling.py): reproduce vs simulate."""
+    data = json.loads((reproduced / "tables.json").read_text())
+    md = (reproduced / "tables.md").read_text()
+    for kind in KINDS:
+        out = tmp_path / f"{kind}.json"
+        assert main(["simulate", f"paper-{kind}", "--json", str(out)]) == 0
+        capsys.readouterr()
+        assert data["table2"][kind]["settling_time"] == json.loads(out.read_text())["settling_time"]
+        if data["table2"][kind]["settling_time"] == "inf":
+            assert f"| {kind.upper()} (hgdctl) | " in md and "> horizon" in md
