@@ -40,7 +40,7 @@ def payload(design, result, m) -> dict:  # noqa: ANN001 - Design, SimResult, Met
         design=design.name,
         dt=result.dt,
     )
-    if result.status != "ok":
+    if result.failure_state is not None:
         out.update(failure_time=result.failure_time, failure_state=[float(v) for v in result.failure_state])
     return out
 
@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     result = simulate(design)
     m = metrics(result)
     print(f"{design.name}: {result.status}, dt = {result.dt:.3g} s, ts = {result.ts:g} s")
-    if result.status != "ok":
+    if result.failure_state is not None:
         state = ", ".join(f"{v:.3g}" for v in result.failure_state)
         print(f"diverged at t = {result.failure_time:.6g} s, x = [{state}]")
     print(format_table({design.name: m}, log_period=m.log_period))

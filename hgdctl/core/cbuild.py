@@ -13,6 +13,7 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
@@ -65,7 +66,7 @@ def generate(functions: list[ca.Function], name: str, real: str = "double", inte
     ``real`` and ``integer`` name the C types CasADi's code uses for ``casadi_real`` and
     ``casadi_int`` (default: double and CasADi's own integer type).
     """
-    options: dict[str, object] = {"with_header": False, "casadi_real": real}
+    options: dict[str, Any] = {"with_header": False, "casadi_real": real}
     if integer is not None:
         options["casadi_int"] = integer
     with tempfile.TemporaryDirectory() as tmp:
