@@ -16,7 +16,6 @@ from __future__ import annotations
 import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 import matplotlib
 import numpy as np
@@ -24,24 +23,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from hgdctl.core.output import atomic_write
+from hgdctl.core.plotstyle import COLORS as COLORS
+from hgdctl.core.plotstyle import DASHES as DASHES
+from hgdctl.core.plotstyle import DPI as DPI
+from hgdctl.core.plotstyle import STYLE as STYLE
 from hgdctl.sim.result import SimResult
-
-#: Resolution of written PNG files (dots per inch): sharp at 8 cm column width.
-DPI = 150
-#: Style shared by every figure (matplotlib rcParams names).
-STYLE: Any = {  # matplotlib rcParams (typed as Any: rc_context wants its literal key type)
-    "font.size": 9,
-    "axes.titlesize": 9,
-    "axes.labelsize": 9,
-    "legend.fontsize": 8,
-    "lines.linewidth": 1.2,
-    "axes.grid": True,
-    "grid.alpha": 0.35,
-    "grid.linewidth": 0.5,
-}
-#: Colour-blind-safe palette (Okabe-Ito) with matching dash patterns for grey-scale print.
-COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
-DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1)), (0, (1, 1)))
 
 #: Axis label (with unit) of each logged signal of a `SimResult`.
 SIGNALS = {
@@ -115,7 +101,8 @@ def overlay_figure(
                 ax.plot(r.time, getattr(r, sig), label=name, **line_style(i))
             ax.set_ylabel(label)
             number = (figure_numbers or {}).get(sig)
-            ax.set_title(f"{short}(t)" + (f" (cf. paper Fig. {number})" if number else ""), loc="left")
+            # Right-aligned: the axis' offset text ("1e6") sits top left and would collide with a left title.
+            ax.set_title(f"{short}(t)" + (f" (cf. paper Fig. {number})" if number else ""), loc="right")
             if len(results) > 1 or sig == signals[0]:
                 ax.legend(loc="best", frameon=False)
         axes[-1].set_xlabel(TIME_LABEL)
@@ -173,8 +160,9 @@ def pole_figure(poles: Mapping[str, np.ndarray], title: str | None = "Closed-loo
             lin = max(1e-3, min(reals) / 2)
             ax.set_xscale("symlog", linthresh=lin)
             ax.set_xlim(-2.0 * max(reals), max(lin, 2.0 * right))
-        ax.set_xlabel("real part (1/s, symmetric log scale)")
-        ax.set_ylabel("imaginary part (rad/s)")
+        # Both parts of an eigenvalue in the same unit (1/s; the imaginary part is also rad/s).
+        ax.set_xlabel("Re λ (1/s, symmetric log scale)")
+        ax.set_ylabel("Im λ (1/s)")
         ax.legend(loc="best", frameon=False)
         if title:
             ax.set_title(title, loc="left")

@@ -8,13 +8,12 @@ resolved design. Figures are embedded as PNG, so the page needs nothing else.
 from __future__ import annotations
 
 import base64
-import dataclasses
 import datetime
 import html
 import importlib
 import importlib.util
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +25,7 @@ from hgdctl.app.options import DEFAULT_EXPORT_TS
 from hgdctl.config.design import Design, to_toml
 from hgdctl.control.nominal import NominalDesign
 from hgdctl.core.errors import HgdctlError
-from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions
+from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions, format_value
 
 # -- HTML -------------------------------------------------------------------------------
 _CSS = """
@@ -41,17 +40,13 @@ img { max-width: 100%; border: 1px solid #ddd; }
 """
 
 
-def _num(x: float) -> str:
-    return f"{x:.4g}" if isinstance(x, float | int | np.floating) else html.escape(str(x))
-
-
 def metrics_html(rows: Mapping[str, Metrics]) -> str:
     """Return metrics as an HTML table (conventions above it)."""
     log = {m.log_period for m in rows.values()}
     head = "".join(f"<th>{html.escape(LABELS[k])} ({html.escape(UNITS[k])})</th>" for k in KEYS)
     body = "".join(
         f"<tr><td>{html.escape(name)}</td>"
-        + "".join(f'<td class="num">{getattr(m, k):.4g}</td>' for k in KEYS)
+        + "".join(f'<td class="num">{html.escape(format_value(k, getattr(m, k)))}</td>' for k in KEYS)
         + "</tr>"
         for name, m in rows.items()
     )
@@ -70,7 +65,7 @@ def poles_html(nom: NominalDesign, eigenvalues: np.ndarray) -> str:
     return (
         f"<p>method <b>{html.escape(nom.method)}</b>; u0 = -K x with K = [{k}]; "
         f"&beta;0 = {nom.beta0:g} V, &beta;1 = &#8214;K&#8214; = {nom.beta1:.5g} V per unit &#8214;x&#8214;</p>"
-        "<table><tr><th>Re (1/s)</th><th>Im (rad/s)</th><th>damping</th><th>|&lambda;| (rad/s)</th></tr>"
+        "<table><tr><th>Re &lambda; (1/s)</th><th>Im &lambda; (1/s)</th><th>damping</th><th>|&lambda;| (1/s)</th></tr>"
         f"{rows}</table>"
     )
 
@@ -88,33 +83,49 @@ def available(module: str) -> bool:
         return False
 
 
-def summarize(obj: Any) -> dict[str, Any]:
-    """Return the scalar and short fields of a result record (dataclass or object) for display."""
-    if dataclasses.is_dataclass(obj):
-        items = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
-    elif isinstance(obj, Mapping):
-        items = dict(obj)
-    else:
-        items = {k: v for k, v in vars(obj).items() if not k.startswith("_")} if hasattr(obj, "__dict__") else {}
-    out = {}
-    for k, v in items.items():
-        if isinstance(v, bool | int | float | str | Path | np.floating | np.integer):
-            out[k] = v
-        elif isinstance(v, list | tuple) and len(v) <= 12 and all(isinstance(x, str | Path | int | float) for x in v):
-            out[k] = ", ".join(str(x) for x in v)
-        elif dataclasses.is_dataclass(v) or isinstance(v, Mapping):
-            out.update({f"{k}.{kk}": vv for kk, vv in summarize(v).items()})
-    return out
+#: The bounds of Assumptions 1-3: symbol, meaning and unit (the report's bounds table).
+BOUND_ROWS = {
+    "xi0": ("&xi;0", "constant part of ||Δf||", "rad/s&sup2;"),
+    "xi1": ("&xi;1", "||Δf|| per unit ||x||", "1/s&sup2;"),
+    "zeta0": ("&zeta;0", "constant part of ||Δg||", "rad/(V s&sup2;)"),
+    "zeta1": ("&zeta;1", "||Δg|| per unit ||x||", "rad/(V s&sup2;) per unit ||x||"),
+    "beta0": ("&beta;0", "constant part of |u0|", "V"),
+    "beta1": ("&beta;1", "|u0| per unit ||x||", "V per unit ||x||"),
+}
+#: How the gains of the QISMC law read (the minimum-gain column).
+GAIN_SYMBOLS = {
+    "lambda0": "&lambda;0",
+    "lambda1": "&lambda;1",
+    "eta0": "&eta;0",
+    "eta1": "&eta;1",
+    "zeta0": "&zeta;0",
+    "zeta1": "&zeta;1",
+}
 
 
-def kv_html(items: Mapping[str, Any]) -> str:
-    """Return a two-column HTML table of names and values."""
-    rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{_num(v)}</td></tr>" for k, v in items.items())
-    return f"<table>{rows}</table>"
+def _table(head: list[str], rows: list[list[str]], numeric: Collection[int] = ()) -> str:
+    """An HTML table from already escaped cells; columns in ``numeric`` are right-aligned."""
+    th = "".join(f"<th>{h}</th>" for h in head)
+    body = "".join(
+        "<tr>"
+        + "".join(f'<td class="num">{c}</td>' if i in numeric else f"<td>{c}</td>" for i, c in enumerate(r))
+        + "</tr>"
+        for r in rows
+    )
+    return f"<table><tr>{th}</tr>{body}</table>"
+
+
+def region_text(region: Any) -> str:
+    """The verification region in words: the ball or the box, and where it came from."""
+    if region.kind == "box":
+        widths = ", ".join(f"{w:.4g}" for w in region.box)
+        corner = f"||x|| &le; {region.radius:.6g} at its corner"
+        return f"the box |x<sub>i</sub>| &le; [{widths}] ({corner}), from {html.escape(region.source)}"
+    return f"the ball ||x|| &le; {region.radius:.6g}, from {html.escape(region.source)}"
 
 
 def verification_html(design: Design) -> str:
-    """Return the gain-condition verdicts of ``hgdctl.analysis.verify`` as HTML, or a note why there are none."""
+    """Return the gain verification as tables a reviewer reads: region, bounds with units, conditions, notes."""
     if not available("hgdctl.config.verifying"):
         return '<p class="note">Gain verification (hgdctl.analysis.verify) is not installed in this build.</p>'
     verify = importlib.import_module("hgdctl.config.verifying")
@@ -122,42 +133,101 @@ def verification_html(design: Design) -> str:
         rep = verify.verify(design)
     except HgdctlError as exc:
         return f'<p class="note">Not verified: {html.escape(str(exc))}</p>'
+    overall = "all conditions hold" if rep.all_hold else "at least one condition is violated"
+    reaching = "proven" if rep.reaching else "not proven"
+    parts = [
+        f"<p><b>{overall}</b>; reaching law over the region: <b>{reaching}</b>. Region: {region_text(rep.region)}.</p>",
+        "<h3>Bounds of Assumptions 1-3</h3>",
+    ]
+    rows = []
+    for key, (symbol, meaning, unit) in BOUND_ROWS.items():
+        b = getattr(rep.bounds, key)
+        rows.append([symbol, html.escape(meaning), f"{b.value:.6g}", unit, html.escape(b.method)])
+    parts.append(_table(["bound", "meaning", "value", "unit", "how it was obtained"], rows, {2}))
+    parts.append("<h3>Conditions</h3>")
     rows = []
     for c in rep.conditions:
         verdict = '<span class="ok">holds</span>' if c.holds else '<span class="bad">violated</span>'
-        mg = "" if getattr(c, "min_gain", None) is None else _num(c.min_gain)
-        rows.append(
-            f"<tr><td>{html.escape(str(c.id))}</td><td>{verdict}</td><td class='num'>{_num(c.margin)}</td>"
-            f"<td class='num'>{mg}</td><td>{html.escape(str(getattr(c, 'method', '')))}</td>"
-            f"<td>{html.escape(str(getattr(c, 'text', '')))}</td></tr>"
+        # A minimum gain reads "lambda0 >= v"; a "<name>_max" entry is an upper bound, "zeta1 <= v".
+        gains = "<br>".join(
+            f"{GAIN_SYMBOLS.get(k.removesuffix('_max'), html.escape(k))} {'&le;' if k.endswith('_max') else '&ge;'} "
+            f"{v:.6g}"
+            for k, v in (c.min_gain or {}).items()
         )
-    overall = "all conditions hold" if rep.all_hold else "at least one condition is violated"
-    return (
-        f"<p><b>{overall}</b> (region {html.escape(str(getattr(rep, 'region', '')))})</p><table><tr><th>id</th>"
-        "<th>verdict</th><th>margin</th><th>min gain</th><th>method</th><th>condition</th></tr>"
-        + "".join(rows)
-        + "</table>"
-    )
+        worst = c.worst_case.get("norm_x") if isinstance(c.worst_case, Mapping) else None
+        rows.append(
+            [
+                html.escape(str(c.id)),
+                verdict,
+                f"{c.margin:.4g}",
+                "-" if worst is None else f"{worst:.4g}",
+                gains or "-",
+                html.escape(str(c.text)),
+            ]
+        )
+    parts.append(_table(["id", "verdict", "margin", "worst case ||x||", "minimum gains", "condition"], rows, {2, 3}))
+    if rep.notes:
+        parts.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in rep.notes) + "</ul>")
+    return "".join(parts)
+
+
+#: The files of an export, in the order a reader needs them.
+EXPORT_FILES = {
+    "header": "header (the API: init, step, state)",
+    "source": "source (CasADi's C of the step)",
+    "main": "example harness",
+    "json": "record (resolved design, sha256)",
+}
 
 
 def export_html(design: Design, ts: float = DEFAULT_EXPORT_TS) -> str:
-    """Return the C export summary and closed-loop C check of ``hgdctl.codegen.export`` as HTML, or a note."""
+    """Return the C export (its files) and the closed-loop check (verdict, differences, metrics) as tables."""
     if not available("hgdctl.config.exporting"):
         return '<p class="note">C export (hgdctl.codegen.export) is not installed in this build.</p>'
     codegen = importlib.import_module("hgdctl.config.exporting")
     sampled = design if design.simulation.ts > 0 else design.replace({"simulation.ts": ts})
-    parts = [f"<p>controller period Ts = {sampled.simulation.ts:g} s</p>"]
+    parts = []
     try:
         with tempfile.TemporaryDirectory() as tmp:
             res = codegen.export_files(sampled, tmp, real="double")
-            # The files live in a temporary folder: show their names, not the vanished paths.
-            files = {k: Path(v).name if str(v).startswith(tmp) else v for k, v in summarize(res).items()}
-            files.pop("out_dir", None)
-            parts.append("<h3>exported files</h3>" + kv_html(files))
-            sil = codegen.sil_check(sampled)
-            parts.append("<h3>closed-loop C check</h3>" + kv_html(summarize(sil)))
+            sizes = {k: Path(v).stat().st_size for k, v in res.files.items()}
+        parts.append(
+            f"<p>{html.escape(res.name)}: C99 {html.escape(res.real)}, Ts = {res.ts:g} s, surface integral "
+            f"{html.escape(res.integration or '-')}, {res.nx} measured states; "
+            f"sha256 <code>{res.hash[:16]}</code>&hellip;</p>"
+        )
+        rows = [
+            [html.escape(EXPORT_FILES.get(k, k)), f"<code>{html.escape(Path(v).name)}</code>", f"{sizes[k]:,}"]
+            for k, v in res.files.items()
+        ]
+        parts.append("<h3>Exported files</h3>" + _table(["file", "name", "bytes"], rows, {2}))
+        sil = codegen.sil_check(sampled)
     except HgdctlError as exc:
         parts.append(f'<p class="note">Not exported: {html.escape(str(exc))}</p>')
+        return "".join(parts)
+    verdict = '<span class="ok">PASS</span>' if sil.passed else '<span class="bad">FAIL</span>'
+    parts.append(
+        f"<h3>Closed-loop C check</h3><p>{verdict} over {sil.samples} samples ({html.escape(sil.real)}; "
+        f"C run {html.escape(sil.status)}, Python run {html.escape(sil.metrics_py.status)}; scenario "
+        f"{html.escape(sil.scenario)})</p>"
+    )
+    rnd = max(sil.random_err.values())
+    rows = [
+        ["closed loop: u", f"{sil.rel_u:.3g}", f"{sil.tol_sil:g}"],
+        ["closed loop: x", f"{sil.rel_x:.3g}", f"{sil.tol_sil:g}"],
+        ["step at random states", f"{rnd:.3g}", f"{sil.tol_random:g}"],
+    ]
+    parts.append(_table(["max relative difference, C vs Python", "measured", "tolerance"], rows, {1, 2}))
+    rows = [
+        [
+            f"{html.escape(LABELS[k])} ({html.escape(UNITS[k])})",
+            html.escape(format_value(k, getattr(sil.metrics_c, k), 8)),
+            html.escape(format_value(k, getattr(sil.metrics_py, k), 8)),
+            f"{sil.metric_rel[k]:.3g}",
+        ]
+        for k in KEYS
+    ]
+    parts.append(_table(["metric", "C", "Python", "relative difference"], rows, {1, 2, 3}))
     return "".join(parts)
 
 

@@ -7,6 +7,7 @@ Markdown and JSON with the figures (PNG) and the notes that explain every differ
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -14,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hgdctl.config.build import simulate
+from hgdctl.config.build import closed_loop, simulate
 from hgdctl.config.design import Design, load_design
 from hgdctl.core.output import atomic_write, json_text
 from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, format_value, metrics
@@ -43,6 +44,10 @@ PAPER_TABLE4 = {
     "smc": (12.42, 13.66, 8.94, 10.8),
 }
 TABLE4_KEYS = ("steady_state_error", "max_overshoot", "settling_time", "sum_e2")
+#: Zoomed figures (12, 19 and the insets) show the first ZOOM seconds, re-run with a log every ZOOM_LOG s:
+#: the tables' 1e-4 s log has 12 points per period of the 5072 rad/s swing (polygonal peaks), this one 124.
+ZOOM = 0.02
+ZOOM_LOG = 1e-5
 
 
 def paper_design(kind: str, uncertainty: bool = False) -> Design:
@@ -100,11 +105,13 @@ def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None
     scored: dict[bool, dict[str, Metrics]] = {False: {}, True: {}}
     t0 = time.perf_counter()
     plan = [(unc, d) for unc in (False, True) for d in _designs(designs, unc).values()]
+    zoom: dict[bool, dict[str, SimResult]] = {False: {}, True: {}}
     for i, (unc, design) in enumerate(plan, 1):
         kind = design.controller.kind
         r = simulate(design)
         results[unc][kind] = r
         scored[unc][kind] = metrics(r)
+        zoom[unc][kind] = zoom_run(design, r)
         echo(
             f"[{i}/{len(plan)}] {design.name} {'with' if unc else 'without'} uncertainty: {r.status} "
             f"(dt = {r.dt:.2g} s, {time.perf_counter() - t0:.1f} s)"
@@ -145,7 +152,7 @@ def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None
     atomic_write(out / "tables.md", md)
     atomic_write(out / "tables.json", json_text(data))
     atomic_write(out / "NOTES.md", notes_text())
-    figures = write_figures(results, out)
+    figures = write_figures(results, out, zoom)
     echo(f"wrote {out / 'tables.md'}, {out / 'tables.json'}, {out / 'NOTES.md'} and {len(figures)} figures")
     return data
 
@@ -207,40 +214,84 @@ def _signal(r: SimResult, q: str) -> np.ndarray:
     return r.states[int(q[1]) - 1]
 
 
+def zoom_run(design: Design, result: SimResult) -> SimResult:
+    """The first `ZOOM` s of a run again, at the same step, logged every `ZOOM_LOG` s (for the zoomed figures)."""
+    if result.status != "ok" or design.simulation.horizon <= ZOOM or result.dt > ZOOM_LOG:
+        return result
+    fine = design.replace({"simulation.horizon": ZOOM, "simulation.log_period": ZOOM_LOG, "simulation.dt": result.dt})
+    # The table run already judged this step; the finer log only redraws it (its denser check grid
+    # can see a brief |lambda| dt above RK4's limit that the table run's grid stepped over).
+    return closed_loop(fine).run(warn=False)
+
+
 def _plot(
-    results: dict[str, SimResult], q: str, label: str, title: str, path: Path, until: float | None = None
+    results: dict[str, SimResult],
+    q: str,
+    label: str,
+    title: str,
+    path: Path,
+    zoom: dict[str, SimResult] | None = None,
+    inset: bool = False,
 ) -> Path:
-    """One paper-style figure: signal ``q`` of the three controllers overlaid (the project's plot style)."""
+    """One paper-style figure: signal ``q`` of the three controllers overlaid (the project's plot style).
+
+    With ``inset``, the full-horizon runs get an inset of their first `ZOOM` s from the fine-log ``zoom``
+    runs, where the controllers differ (over the whole horizon the fast swing fills the axis as a band);
+    without it, a ``zoom`` figure shows those runs alone, in ms.
+    """
     import matplotlib
 
     from hgdctl.app.plotting import STYLE, TIME_LABEL, figure_grid, line_style, save
 
     with matplotlib.rc_context(STYLE):
         fig, (ax,) = figure_grid(1, height=3.2)
+        main = results if (zoom is None or inset) else zoom
+        scale = 1.0 if main is results else 1e3
         for i, kind in enumerate(KINDS):
-            r = results[kind]
-            sel = slice(None) if until is None else r.time <= until
-            scale = 1.0 if until is None else 1e3
-            ax.plot(r.time[sel] * scale, _signal(r, q)[sel], label=kind.upper(), **line_style(i))
-        ax.set_xlabel(TIME_LABEL if until is None else "time t (ms)")
+            r = main[kind]
+            ax.plot(r.time * scale, _signal(r, q), label=kind.upper(), **line_style(i))
+        ax.set_xlabel(TIME_LABEL if main is results else "time t (ms)")
         ax.set_ylabel(label)
         ax.set_title(title, loc="left")
-        ax.legend(loc="best", frameon=False)
+        ax.legend(loc="lower right", frameon=False)
+        if inset and zoom is not None:
+            sub = ax.inset_axes((0.5, 0.55, 0.48, 0.4))
+            for i, kind in enumerate(KINDS):
+                r = zoom[kind]
+                sub.plot(r.time * 1e3, _signal(r, q), **line_style(i))
+            sub.set_xlabel(f"first {ZOOM * 1e3:g} ms: t (ms)", fontsize=STYLE["legend.fontsize"], labelpad=1)
+            sub.tick_params(labelsize=STYLE["legend.fontsize"] - 1)
+            sub.yaxis.get_offset_text().set_fontsize(STYLE["legend.fontsize"] - 1)
         return save(fig, path)
 
 
-def write_figures(results: dict[bool, dict[str, SimResult]], out: Path) -> list[Path]:
-    """Write the figures matching the paper's Figures 6-19 (PNG) and return their paths."""
+def write_figures(
+    results: dict[bool, dict[str, SimResult]], out: Path, zoom: dict[bool, dict[str, SimResult]] | None = None
+) -> list[Path]:
+    """Write the figures matching the paper's Figures 6-19 (PNG) and return their paths.
+
+    ``zoom`` holds the first `ZOOM` s of each run logged every `ZOOM_LOG` s (`zoom_run`): Figures 12 / 19
+    are drawn from it, and each full-horizon figure gets an inset of it.
+    """
+    zoom = zoom or {unc: {k: zoom_run_of(r) for k, r in runs.items()} for unc, runs in results.items()}
     paths = []
     for unc in (False, True):
         tag = "with" if unc else "without"
         for nums, q, label in _FIGS:
             num = nums[1] if unc else nums[0]
             title = f"Figure {num}: {label.split(' (')[0]} {tag} uncertainties"
-            paths.append(_plot(results[unc], q, label, title, out / f"figure{num:02d}_{q}_{tag}.png"))
+            path = out / f"figure{num:02d}_{q}_{tag}.png"
+            paths.append(_plot(results[unc], q, label, title, path, zoom[unc], inset=True))
         # Figures 12 / 19: comparison of u over the first 20 ms, where the controllers differ most.
         num = 19 if unc else 12
-        title = f"Figure {num}: comparison of u {tag} uncertainties (first 20 ms)"
+        title = f"Figure {num}: comparison of u {tag} uncertainties (first {ZOOM * 1e3:g} ms)"
         path = out / f"figure{num:02d}_u_comparison_{tag}.png"
-        paths.append(_plot(results[unc], "u", "control voltage u (V)", title, path, until=0.02))
+        paths.append(_plot(results[unc], "u", "control voltage u (V)", title, path, zoom[unc]))
     return paths
+
+
+def zoom_run_of(result: SimResult) -> SimResult:
+    """The first `ZOOM` s of a logged run (when no fine-log run is at hand)."""
+    sel = result.time <= ZOOM * (1 + 1e-9)
+    logs = {k: getattr(result, k)[sel] for k in ("time", "u", "u0", "u1", "e", "s", "z")}
+    return dataclasses.replace(result, states=result.states[:, sel], **logs)

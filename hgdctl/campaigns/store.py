@@ -21,8 +21,9 @@ import numpy as np
 from hgdctl.campaigns.setup import Campaign
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.output import atomic_write, json_text
+from hgdctl.core.plotstyle import COLORS, DPI, STYLE
 from hgdctl.model.plant import HarmonicDrive
-from hgdctl.sim.metrics import KEYS, UNITS, conventions, format_value
+from hgdctl.sim.metrics import KEYS, LABELS, NOT_SETTLED, UNITS, conventions, format_value
 
 #: Name of the campaign database inside the output folder.
 DATABASE = "campaign.sqlite"
@@ -209,25 +210,34 @@ def summary_markdown(summary: dict[str, Any], seed: int) -> str:
 
 
 def _histograms(rows: list[dict[str, Any]], setup: Campaign) -> bytes:
+    """One histogram per metric, in the plot style of every figure (`hgdctl.core.plotstyle`), counts as integers."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
-    fig = Figure(figsize=(14, 6.5), layout="constrained")
-    axes = fig.subplots(2, 4).ravel()
-    ok = [r for r in rows if r["status"] == "ok"]
-    for ax, key in zip(axes, KEYS, strict=True):
-        v = np.array([r[key] for r in ok], dtype=float)
-        finite = v[np.isfinite(v)]
-        if finite.size:
-            ax.hist(finite, bins=min(50, max(5, int(math.sqrt(finite.size)))), color="tab:blue")
-        extra = f", {v.size - finite.size} inf" if v.size > finite.size else ""
-        ax.set_title(f"{key} ({UNITS[key]}){extra}", fontsize=9)
-        ax.set_ylabel("runs")
-    fig.suptitle(f"{setup.name}: {len(rows)} runs, {len(rows) - len(ok)} diverged")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(11, 5.2), layout="constrained")
+        axes = fig.subplots(2, 4).ravel()
+        ok = [r for r in rows if r["status"] == "ok"]
+        for ax, key in zip(axes, KEYS, strict=True):
+            v = np.array([r[key] for r in ok], dtype=float)
+            finite = v[np.isfinite(v)]
+            if finite.size:
+                ax.hist(finite, bins=min(50, max(5, int(math.sqrt(finite.size)))), color=COLORS[0])
+            # Not settled (infinite) cannot be binned: say how many, as the tables say "> horizon".
+            extra = f"\n{v.size - finite.size} of {v.size}: {NOT_SETTLED}" if v.size > finite.size else ""
+            ax.set_title(f"{LABELS[key]}{extra}", loc="left")
+            ax.set_xlabel(f"{key} ({UNITS[key]})")
+            ax.set_ylabel("runs")
+            ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.xaxis.set_major_locator(MaxNLocator(4))
+        fig.suptitle(
+            f"{setup.name}: {len(rows)} runs, {len(rows) - len(ok)} diverged", fontsize=STYLE["axes.titlesize"] + 1
+        )
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=DPI)
     return buf.getvalue()
 
 

@@ -1,0 +1,56 @@
+"""What a reviewer reads: the report's sections as tables, zoomed figures from a fine log, one plot style."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from hgdctl.app.cli import main
+from hgdctl.app.reproduce import ZOOM, ZOOM_LOG, paper_design, zoom_run
+from hgdctl.config.build import simulate
+from hgdctl.core.plotstyle import DPI
+
+#: The zoomed run is the table run logged finer: the same states at the common instants.
+ZOOM_RTOL = 1e-12
+#: Python reprs and flattened keys that must not reach a reader.
+REPRS = ("Region(", "Bound(", "Condition(", "{'", "files.header", "result_c", "min_gain", "metrics_c.")
+
+
+def test_report_sections_are_tables_without_python_reprs(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    page = tmp_path / "r.html"
+    assert main(["report", "paper-qismc", "--set", "simulation.horizon=0.02", "-o", str(page)]) == 0
+    capsys.readouterr()
+    text = page.read_text()
+    for bad in REPRS:
+        assert bad not in text, bad
+    assert "the ball ||x|| &le;" in text  # the region in words
+    assert "rad/s&sup2;" in text and "V per unit ||x||" in text  # bounds with units
+    assert "&eta;1 &ge;" in text and "&zeta;1 &le;" in text  # minimum gains per condition
+    for f in ("paper_qismc.h", "paper_qismc.c", "paper_qismc_main.c", "paper_qismc.json"):
+        assert f"<code>{f}</code>" in text  # the export's files by name
+    assert "PASS" in text and "closed loop: u" in text and "&gt; horizon" in text  # the check, read as a table
+
+
+def test_zoomed_figures_come_from_a_fine_log_of_the_same_run() -> None:
+    design = paper_design("smc")
+    full = simulate(design)
+    fine = zoom_run(design, full)
+    assert fine.time[-1] == pytest.approx(ZOOM) and fine.time[1] - fine.time[0] == pytest.approx(ZOOM_LOG)
+    assert fine.dt == full.dt
+    step = round(full.log_period / ZOOM_LOG)
+    common = full.time <= ZOOM * (1 + 1e-9)
+    scale = np.max(np.abs(full.states), axis=1, keepdims=True)
+    diff = np.abs(fine.states[:, ::step] - full.states[:, common]) / scale
+    assert np.max(diff) <= ZOOM_RTOL
+
+
+def test_campaign_histograms_use_the_plot_style(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "mc"
+    args = ["montecarlo", "paper-smc", "--set", "simulation.horizon=0.002", "--n", "3", "--workers", "1"]
+    assert main([*args, "--quiet", "--out", str(out)]) == 0
+    capsys.readouterr()
+    with Image.open(out / "histograms.png") as im:
+        assert im.size == (11 * DPI, round(5.2 * DPI))  # the shared resolution, not the old 90 dpi
