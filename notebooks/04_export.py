@@ -5,8 +5,8 @@
 # step is generated as C from the same CasADi expression the simulator uses, compiled,
 # and run in closed loop with the nonlinear plant at the controller period Ts, against the
 # Python sampled-data simulation (the software-in-the-loop check), with its step time.
-# This needs the export stage (`hgdctl.codegen.export`); without it, the notebook says so and
-# shows the sampled-data simulation that the C code would have to match.
+# It uses the export stage (`hgdctl.codegen`, through `hgdctl.config.exporting`) and compares
+# with the sampled-data simulation that the C code has to match.
 
 # %%
 import tempfile
@@ -16,7 +16,8 @@ from IPython.display import HTML, Image, Markdown, display
 
 from hgdctl.app import plotting
 from hgdctl.app.explore import explore, notebook_design
-from hgdctl.app.report import available, kv_html, metrics_html, summarize
+from hgdctl.app.report import metrics_html
+from hgdctl.config import exporting
 
 ROOT = next(p for p in [Path.cwd(), *Path.cwd().parents] if (p / "designs").is_dir())
 design = notebook_design(ROOT / "designs" / "paper-qismc.toml", ["simulation.ts=1e-5"])
@@ -33,20 +34,9 @@ display(Image(plotting.png_bytes(plotting.overlay_figure({run.label: run.result}
 # ## Export and closed-loop C check
 
 # %%
-if available("hgdctl.config.exporting"):
-    from hgdctl.config import exporting
-
-    out = Path(tempfile.mkdtemp(prefix="hgdctl-export-"))
-    exported = exporting.export_files(design, out, real="double")
-    display(Markdown(f"exported to `{out}`: " + ", ".join(sorted(p.name for p in out.iterdir()))))
-    display(HTML(kv_html(summarize(exported))))
-    sil = exporting.sil_check(design)
-    display(Markdown("### software-in-the-loop check"))
-    display(HTML(kv_html(summarize(sil))))
-else:
-    display(
-        Markdown(
-            "_Note: the C export stage (`hgdctl.codegen.export`) is not installed in this build; "
-            "`hgdctl export` and its closed-loop check are not available yet._"
-        )
-    )
+out = Path(tempfile.mkdtemp(prefix="hgdctl-export-"))
+exported = exporting.export_files(design, out, real="double")
+display(Markdown(f"exported to `{out}`: " + ", ".join(sorted(p.name for p in out.iterdir()))))
+display(Markdown(f"`{exported.name}`: {exported.real}, Ts = {exported.ts:g} s, sha256 `{exported.hash[:16]}`"))
+sil = exporting.sil_check(design)
+display(Markdown("### software-in-the-loop check\n\n```\n" + sil.summary() + "\n```"))

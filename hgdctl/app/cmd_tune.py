@@ -26,10 +26,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Tune, print the result, write the design."""
+    import math
+
     from hgdctl.config.design import load_design, to_toml
     from hgdctl.config.tuning import tune
-    from hgdctl.core.output import atomic_write
+    from hgdctl.core.errors import HgdctlError
+    from hgdctl.core.output import atomic_write, declare
 
+    if not (math.isfinite(args.u_max) and args.u_max > 0):
+        raise HgdctlError(f"--u-max: must be a positive voltage (V), got {args.u_max!r}")
+    if args.out:
+        declare(args.out, "-o")  # checked now (not the design file unless --force), written at the end
     design = load_design(args.design, args.overrides)
     t = tune(design, args.u_max)
     print(

@@ -21,8 +21,9 @@ import numpy as np
 from hgdctl.campaigns.setup import Campaign
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.output import atomic_write, json_text
+from hgdctl.core.plotstyle import COLORS, DPI, STYLE
 from hgdctl.model.spec import PlantSpec
-from hgdctl.sim.metrics import KEYS, UNITS, conventions
+from hgdctl.sim.metrics import KEYS, LABELS, NOT_SETTLED, UNITS, conventions, format_value
 
 #: Name of the campaign database inside the output folder.
 DATABASE = "campaign.sqlite"
@@ -197,7 +198,7 @@ def summary_markdown(summary: dict[str, Any], seed: int) -> str:
     for key, e in s["statistics"].items():
         lines.append(
             f"| {key} ({UNITS[key]}) | "
-            + " | ".join(f"{e[k]:.4g}" for k in ("p5", "p50", "p95", "max"))
+            + " | ".join(format_value(key, e[k]) for k in ("p5", "p50", "p95", "max"))
             + f" | {e['max_run']} |"
         )
     lim = s["limits"]
@@ -205,7 +206,7 @@ def summary_markdown(summary: dict[str, Any], seed: int) -> str:
     labels = {
         "diverged": "diverged (non-finite state)",
         "max_abs_u": f"max|u| > {lim['max_abs_u']:g} V",
-        "settling_time": f"settling time > {lim['max_settling_time']:g} s",
+        "settling_time": f"settling time > {lim['max_settling_time']:g} s (or not settled)",
         "any": "any of the above",
     }
     for key, label in labels.items():
@@ -223,32 +224,41 @@ def summary_markdown(summary: dict[str, Any], seed: int) -> str:
         lines.append(
             f"| {r['index']} | "
             + " | ".join(f"{r[k]:.4g}" for k in DRAWN)
-            + f" | {r['status']} | {', '.join(r['violations']) or '-'} | {r['int_e2']:.4g} |"
+            + f" | {r['status']} | {', '.join(r['violations']) or '-'} | {format_value('int_e2', r['int_e2'])} |"
         )
     return "\n".join(lines) + "\n"
 
 
 def _histograms(rows: list[dict[str, Any]], setup: Campaign) -> bytes:
+    """One histogram per metric, in the plot style of every figure (`hgdctl.core.plotstyle`), counts as integers."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
-    ncols = math.ceil(len(KEYS) / 2)
-    fig = Figure(figsize=(3.5 * ncols, 6.5), layout="constrained")
-    axes = fig.subplots(2, ncols).ravel()[: len(KEYS)]
-    ok = [r for r in rows if r["status"] == "ok"]
-    for ax, key in zip(axes, KEYS, strict=True):
-        v = np.array([r[key] for r in ok], dtype=float)
-        finite = v[np.isfinite(v)]
-        if finite.size:
-            ax.hist(finite, bins=min(50, max(5, int(math.sqrt(finite.size)))), color="tab:blue")
-        extra = f", {v.size - finite.size} inf" if v.size > finite.size else ""
-        ax.set_title(f"{key} ({UNITS[key]}){extra}", fontsize=9)
-        ax.set_ylabel("runs")
-    fig.suptitle(f"{setup.name}: {len(rows)} runs, {len(rows) - len(ok)} diverged")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
+    with matplotlib.rc_context(STYLE):
+        ncols = math.ceil(len(KEYS) / 2)
+        fig = Figure(figsize=(2.75 * ncols, 5.2), layout="constrained")
+        axes = fig.subplots(2, ncols).ravel()[: len(KEYS)]
+        ok = [r for r in rows if r["status"] == "ok"]
+        for ax, key in zip(axes, KEYS, strict=True):
+            v = np.array([r[key] for r in ok], dtype=float)
+            finite = v[np.isfinite(v)]
+            if finite.size:
+                ax.hist(finite, bins=min(50, max(5, int(math.sqrt(finite.size)))), color=COLORS[0])
+            # Not settled (infinite) cannot be binned: say how many, as the tables say "> horizon".
+            extra = f"\n{v.size - finite.size} of {v.size}: {NOT_SETTLED}" if v.size > finite.size else ""
+            ax.set_title(f"{LABELS[key]}{extra}", loc="left")
+            ax.set_xlabel(f"{key} ({UNITS[key]})")
+            ax.set_ylabel("runs")
+            ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.xaxis.set_major_locator(MaxNLocator(4))
+        fig.suptitle(
+            f"{setup.name}: {len(rows)} runs, {len(rows) - len(ok)} diverged", fontsize=STYLE["axes.titlesize"] + 1
+        )
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=DPI)
     return buf.getvalue()
 
 

@@ -13,6 +13,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from hgdctl.config.build import simulate
 from hgdctl.config.design import Design
 from hgdctl.core.errors import DesignError
@@ -22,6 +24,8 @@ from hgdctl.sim.metrics import metrics
 TUNE_RTOL = 0.005
 #: At most this many closed-loop runs per tuning.
 MAX_RUNS = 60
+#: Points of the first scan over the knob's bracket, from aggressive to gentle (log-spaced).
+GRID = 19
 
 
 @dataclass(frozen=True)
@@ -68,7 +72,7 @@ def tune(design: Design, u_max: float) -> Tuned:
     """
     if not (math.isfinite(u_max) and u_max > 0):
         raise DesignError("--u-max", "plant.u_max", f"must be a positive voltage (V), got {u_max!r}")
-    key, start, gentle, aggressive, make = _variant(design, u_max)
+    key, _, gentle, aggressive, make = _variant(design, u_max)
     runs = 0
 
     def peak(v: float) -> float:
@@ -77,25 +81,30 @@ def tune(design: Design, u_max: float) -> Tuned:
         r = simulate(make(v))
         return math.inf if r.status != "ok" else metrics(r).max_abs_u_cmd
 
-    lo, hi = gentle, aggressive  # peak(lo) <= u_max < peak(hi) is kept by the bisection
-    p_lo = peak(lo)
-    if p_lo > u_max:
+    # The peak need not be monotone in the knob (a very gentle u0 leaves an unstable mode to the sliding
+    # layer): scan from the aggressive end and bisect the first interval where the peak drops to the limit.
+    grid = np.geomspace(aggressive, gentle, GRID)
+    peaks = []
+    for v in grid:
+        peaks.append(peak(float(v)))
+        if peaks[-1] <= u_max:
+            break
+    if peaks[-1] > u_max:
         raise DesignError(
             design.source,
             key,
-            f"cannot meet u_max = {u_max:g} V: even at {key} = {lo:.3g} the command peaks at {p_lo:.4g} V; lower the "
-            "sliding-layer gains (eta0, lambda0) or raise the limit",
+            f"cannot meet u_max = {u_max:g} V: from {key} = {aggressive:.3g} to {gentle:.3g} the command peaks at "
+            f"{min(peaks):.4g} V at least; lower the sliding-layer gains (eta0, lambda0) or raise the limit",
         )
-    if peak(start) <= u_max * (1 - TUNE_RTOL):
-        hi = start  # the design already meets it with room: tune towards the limit from there
-    best = (lo, p_lo)
-    while runs < MAX_RUNS:
-        mid = math.sqrt(lo * hi) if lo > 0 and hi > 0 else 0.5 * (lo + hi)
+    if len(peaks) == 1:  # even the most aggressive u0 of the bracket stays within the limit
+        return Tuned(make(float(grid[0])), key, float(grid[0]), peaks[0], runs)
+    hi, lo = float(grid[len(peaks) - 2]), float(grid[len(peaks) - 1])  # peak(hi) > u_max >= peak(lo)
+    best = (lo, peaks[-1])
+    while runs < MAX_RUNS and best[1] < u_max * (1 - TUNE_RTOL):
+        mid = math.sqrt(lo * hi)
         p = peak(mid)
         if p <= u_max:
             lo, best = mid, (mid, p)
-            if p >= u_max * (1 - TUNE_RTOL):
-                break
         else:
             hi = mid
     value, p = best
