@@ -155,7 +155,7 @@ def bench_export_figures(design: Any, ts: float = 1e-5, calls: int = 1_000_000) 
     ct = closed_loop(d).controller
     p = ct.params
     with tempfile.TemporaryDirectory() as tmp:
-        exp = export_files(d, tmp)
+        exp = export_files(d, tmp, surface_form="z")  # the hand-written reference is the z form
         name = d.name
 
         def vec(v: np.ndarray) -> str:

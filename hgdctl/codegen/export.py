@@ -6,7 +6,11 @@ and names read off the controller. The C arithmetic is CasADi's code generation 
 SX functions the simulator runs (`Controller.step_function`, `Controller.init_function`),
 with the parameter vector as a ``static const`` array passed to it exactly as the simulator
 passes it at run time; so the exported step and the simulated step agree bit for bit in
-double. The closed-loop check of an export lives in `hgdctl.codegen.sil`.
+double. A QISMC controller with the exact prediction is exported in s form by default
+(`hgdctl.control.sform`: the same law rearranged to carry s instead of z, so that float
+keeps the digits of s); ``surface_form="z"`` exports the simulator's z form. A float export
+computes in float only (`hgdctl.codegen.floatc`). The closed-loop check of an export lives in
+`hgdctl.codegen.sil`, the cross builds in `hgdctl.codegen.target`.
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from hgdctl.codegen import floatc
+from hgdctl.control import sform
 from hgdctl.control.controller import Controller
 from hgdctl.core.cbuild import build_library, compiler, flatten, generate, work_sizes
 from hgdctl.core.errors import HgdctlError
@@ -35,6 +41,8 @@ from hgdctl.core.version import __version__
 #: Flags every exported file must compile with (the firmware contract: strict C99, no warnings).
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
 REALS = ("double", "float")
+#: What the exported state carries: the surface integral z (the simulator's form) or s itself (`sform`).
+SURFACE_FORMS = ("z", "s")
 
 #: Fields of ``<name>_state``, in order: (field, C type with $name, comment). The ctypes
 #: mirror used by the checks is built from the same list.
@@ -45,6 +53,17 @@ STATE_FIELDS = (
     ("u1", "${name}_real", "sliding-mode part u1 of the last successful step (V)"),
     ("k", "unsigned long", "successful steps since init"),
     ("ready", "int", "1 once init succeeded"),
+)
+#: Fields of the s-form ``<name>_state`` (`hgdctl.control.sform`): (field, C type, array of NX?, comment).
+SFORM_FIELDS = (
+    ("s_pred", "${name}_real", False, "s the nominal model predicts for this sample: s + Ts b(x) u1 of the last step"),
+    ("x_prev", "${name}_real", True, "x of the last step"),
+    ("dx_pred", "${name}_real", True, "predicted increment (Ad - I) x + Bd u of the last step (xh = x_prev + dx_pred)"),
+    ("s", "${name}_real", False, "sliding variable s of the last successful step"),
+    ("u0", "${name}_real", False, "nominal part u0 of the last successful step (V)"),
+    ("u1", "${name}_real", False, "sliding-mode part u1 of the last successful step (V)"),
+    ("k", "unsigned long", False, "successful steps since init"),
+    ("ready", "int", False, "1 once init succeeded"),
 )
 
 #: Return codes (name, value, meaning); the header defines them as <NAME>_<name>.
@@ -77,6 +96,8 @@ class ExportResult:
         Surface-integral update, ``exact`` or ``euler`` (empty for a law without one).
     nx : int
         Number of measured states the step reads.
+    surface_form : str
+        ``z`` (the state carries the surface integral) or ``s`` (s itself, `hgdctl.control.sform`).
     """
 
     name: str
@@ -87,6 +108,7 @@ class ExportResult:
     ts: float
     integration: str
     nx: int = 0
+    surface_form: str = "z"
 
 
 def record_hash(rec: dict) -> str:
@@ -123,6 +145,33 @@ def _void_parameters(text: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def surface_form(controller: Controller, requested: str | None = None) -> str:
+    """Return the surface form of an export: ``requested``, or by default ``s`` where it exists, else ``z``.
+
+    Raises `HgdctlError` for an unknown form, or ``s`` for a controller that has none (not QISMC
+    with the exact prediction).
+    """
+    if requested is None:
+        return "s" if sform.supports(controller) else "z"
+    if requested not in SURFACE_FORMS:
+        raise HgdctlError(f"--surface-form {requested!r}: use z or s")
+    if requested == "s" and not sform.supports(controller):
+        integration = getattr(controller.law, "integration", "none")
+        raise HgdctlError(
+            f"--surface-form s needs controller.kind = 'qismc' and controller.integration = 'exact' "
+            f"(got {controller.kind!r}, {integration!r}): use --surface-form z"
+        )
+    return requested
+
+
+def _fields(form: str, subs: dict[str, Any]) -> str:
+    if form == "z":
+        rows = [(f, t, "", c) for f, t, c in STATE_FIELDS]
+    else:
+        rows = [(f, t, f"[{subs['NAME']}_NX]" if arr else "", c) for f, t, arr, c in SFORM_FIELDS]
+    return "\n".join(f"  {Template(t).substitute(subs)} {f}{n}; /* {c} */" for f, t, n, c in rows)
+
+
 def texts(
     controller: Controller,
     name: str,
@@ -131,17 +180,31 @@ def texts(
     x0: np.ndarray | None = None,
     plant_description: str = "a plant",
     state_names: tuple[str, ...] = (),
+    form: str | None = None,
 ) -> tuple[dict[str, str], str]:
-    """Return {file suffix: text} of the export of ``controller`` and its hash (nothing is written)."""
+    """Return {file suffix: text} of the export of ``controller`` and its hash (nothing is written).
+
+    ``form`` is the surface form (`surface_form`: default ``s`` where it exists).
+    """
     _check_name(name)
     if real not in REALS:
         raise HgdctlError(f"--real {real!r}: use double or float")
     if not controller.ts > 0:
         raise HgdctlError(f"{name}: the controller is continuous-time (ts = 0); the C step needs a sampling period")
-    values = controller.params.values
+    form = surface_form(controller, form)
+    values = controller.params.values if form == "z" else sform.parameters(controller)
     if not np.all(np.isfinite(values)):
         raise HgdctlError(f"{name}: a controller parameter is not finite; the C step cannot hold it")
     integration = str(getattr(controller.law, "integration", ""))
+    names, shapes = list(controller.params.names), list(controller.params.shapes)
+    parameters = dict(
+        zip(names, [v.ravel().tolist() for v in map(controller.params.value, names)], strict=True)
+    )
+    if form == "s":
+        n = controller.n
+        names.append("Ad_minus_I")
+        shapes.append((n, n))
+        parameters["Ad_minus_I"] = values[len(controller.params.values) :].tolist()
     rec = {
         "name": name,
         "real": real,
@@ -149,19 +212,19 @@ def texts(
         "integration": integration,
         "kind": controller.kind,
         "nx": controller.n,
-        "parameters": dict(
-            zip(
-                controller.params.names,
-                [v.ravel().tolist() for v in map(controller.params.value, controller.params.names)],
-                strict=True,
-            )
-        ),
+        "parameters": parameters,
         "generator": {"hgdctl": __version__, "casadi": ca.CasadiMeta.version()},
         **(record or {}),
     }
+    if form == "s":  # z-form records (and hashes) stay as they were before the s form existed
+        rec["surface_form"] = "s"
     digest = record_hash(rec)
-    step = flatten(f"{name}_casadi_step", controller.step_function)
-    init = flatten(f"{name}_casadi_init", controller.init_function)
+    if form == "z":
+        step = flatten(f"{name}_casadi_step", controller.step_function)
+        init = flatten(f"{name}_casadi_init", controller.init_function)
+    else:  # one merge over all outputs: the law is evaluated once for u, s_pred_next and dx_pred_next
+        step = flatten(f"{name}_casadi_step", sform.step_function(controller), joint=True)
+        init = flatten(f"{name}_casadi_init", sform.init_function(controller), joint=True)
     subs = {
         "name": name,
         "NAME": name.upper(),
@@ -170,30 +233,27 @@ def texts(
         "version": __version__,
         "casadi_version": ca.CasadiMeta.version(),
         "kind": controller.kind,
-        "integration": integration or "none",
+        "integration": (integration or "none") + (", s form (s is carried, not z)" if form == "s" else ""),
         "ts_literal": repr(controller.ts),
         "nx": controller.n,
         "state_names": ", ".join(state_names) if state_names else f"{controller.n} states",
         "plant_description": plant_description,
     }
-    fields = "\n".join(f"  {Template(t).substitute(subs)} {f}; /* {c} */" for f, t, c in STATE_FIELDS)
     codes = "\n".join(f"/** {c} */\n#define {name.upper()}_{n} {v}" for n, v, c in RETURN_CODES)
     params = ",\n".join("  " + ", ".join(repr(float(v)) for v in values[i : i + 4]) for i in range(0, len(values), 4))
-    doc = ", ".join(
-        f"{n} {sh[0]}x{sh[1]}" for n, sh in zip(controller.params.names, controller.params.shapes, strict=True)
-    )
+    doc = ", ".join(f"{n} {sh[0]}x{sh[1]}" for n, sh in zip(names, shapes, strict=True))
     sizes = {k.lower(): v for k, v in work_sizes([step, init]).items()}
     x0 = np.zeros(controller.n) if x0 is None else np.asarray(x0, dtype=float)
-    header = render("hgdctl.codegen", "header.h.in", **subs, fields=fields, codes=codes)
+    header = render("hgdctl.codegen", "header.h.in", **subs, fields=_fields(form, subs), codes=codes)
     source = render(
         "hgdctl.codegen",
-        "source.c.in",
+        "source.c.in" if form == "z" else "source_sform.c.in",
         **subs,
         casadi_code=generate_code([step, init], name),
         params=params,
         np=len(values),
         params_doc=doc,
-        nout=step.n_out(),
+        nout=step.nnz_out(),
         **sizes,
     )
     main = render(
@@ -202,9 +262,11 @@ def texts(
         **subs,
         x0=", ".join(repr(float(v)) for v in x0),
         huge="DBL_MAX" if real == "double" else "FLT_MAX",
+        same_state=render("hgdctl.codegen", f"same_state_{form}.c.in", **subs),
     )
     json_text = json.dumps({**rec, "hash": digest}, indent=2) + "\n"
-    return {".h": header, ".c": source, ".json": json_text, "_main.c": main}, digest
+    files = {".h": header, ".c": source, ".json": json_text, "_main.c": main}
+    return (floatc.float_texts(files) if real == "float" else files), digest
 
 
 def cc(args: list[str], what: str, cwd: Path | None = None) -> None:
@@ -226,6 +288,7 @@ def export(
     x0: np.ndarray | None = None,
     plant_description: str = "a plant",
     state_names: tuple[str, ...] = (),
+    form: str | None = None,
 ) -> ExportResult:
     """Write the C export of a sampled-data controller's step and return what was written.
 
@@ -245,9 +308,12 @@ def export(
         Initial state of the example harness ``<name>_main.c`` (default 0).
     plant_description, state_names
         Words for the header's comments.
+    form : {"z", "s"}, optional
+        Surface form (`surface_form`); default ``s`` for QISMC with the exact prediction, else ``z``.
     """
+    form = surface_form(controller, form)
     compiler()  # fail early, before anything is generated or written
-    files_text, digest = texts(controller, name, real, record, x0, plant_description, state_names)
+    files_text, digest = texts(controller, name, real, record, x0, plant_description, state_names, form)
     out = Path(out_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.") as tmp:
@@ -255,7 +321,8 @@ def export(
         for suffix, text in files_text.items():
             (tmp_dir / f"{name}{suffix}").write_text(text)
         # Prove the contract before publishing: strict compile of the step and the harness.
-        cc([*STRICT_FLAGS, f"{name}_main.c", f"{name}.c", "-lm", "-o", "harness"], f"{name}.c", cwd=tmp_dir)
+        flags = [*STRICT_FLAGS, *floatc.strict_flags(real)]
+        cc([*flags, f"{name}_main.c", f"{name}.c", "-lm", "-o", "harness"], f"{name}.c", cwd=tmp_dir)
         (tmp_dir / "harness").unlink()
         out.mkdir(parents=True, exist_ok=True)
         files = {}
@@ -264,16 +331,38 @@ def export(
             os.replace(tmp_dir / f"{name}{suffix}", target)
             files[key] = target
     integration = str(getattr(controller.law, "integration", ""))
-    return ExportResult(name, out, files, digest, real, controller.ts, integration, controller.n)
+    return ExportResult(name, out, files, digest, real, controller.ts, integration, controller.n, form)
 
 
 # -- loading an export --------------------------------------------------------------------
-def state_struct(real: str) -> type[ctypes.Structure]:
-    """Return the ctypes mirror of ``<name>_state`` (from the same field list as the header)."""
+def state_struct(real: str, form: str = "z", nx: int = 0) -> type[ctypes.Structure]:
+    """Return the ctypes mirror of ``<name>_state`` (from the same field list as the header).
+
+    The s-form mirror (``nx`` states) also has a ``z`` property, the z-form state it stands for
+    (`hgdctl.control.sform.zform_state`), so that checks written for the z form log and set
+    states through it: setting ``z`` gives x_prev = dx_pred = 0 and s_pred = -z, so that the next
+    step computes s = 1/2 x'x - z as the z form does.
+    """
     ctype = {"double": ctypes.c_double, "float": ctypes.c_float}[real]
     kinds = {"_real": ctype, "unsigned long": ctypes.c_ulong, "int": ctypes.c_int}
-    fields = [(f, next(v for k, v in kinds.items() if t.endswith(k))) for f, t, _ in STATE_FIELDS]
-    return type(f"State_{real}", (ctypes.Structure,), {"_fields_": fields})
+
+    def kind(t: str) -> Any:
+        return next(v for k, v in kinds.items() if t.endswith(k))
+
+    if form == "z":
+        fields = [(f, kind(t)) for f, t, _ in STATE_FIELDS]
+        return type(f"State_{real}", (ctypes.Structure,), {"_fields_": fields})
+    fields = [(f, kind(t) * nx if arr else kind(t)) for f, t, arr, _ in SFORM_FIELDS]
+
+    def get_z(self: Any) -> float:
+        return sform.zform_state(np.array(self.x_prev), np.array(self.dx_pred), self.s_pred)
+
+    def set_z(self: Any, value: float) -> None:
+        self.s_pred = -value
+        self.x_prev[:] = [0.0] * nx
+        self.dx_pred[:] = [0.0] * nx
+
+    return type(f"SFormState_{real}_{nx}", (ctypes.Structure,), {"_fields_": fields, "z": property(get_z, set_z)})
 
 
 class CompiledExport:
@@ -290,13 +379,19 @@ class CompiledExport:
         source = exported.files["source"].read_text()
         # The header is included by name: compile a copy with the header inlined.
         header = exported.files["header"].read_text()
-        adapter = render("hgdctl.codegen", "adapter.c.in", name=name, NAME=name.upper())
+        adapter = render(
+            "hgdctl.codegen",
+            "adapter.c.in" if exported.surface_form == "z" else "adapter_sform.c.in",
+            name=name,
+            NAME=name.upper(),
+        )
         single = source.replace(f'#include "{name}.h"', header, 1) + adapter
-        self.lib = build_library(single, f"{name}_export", flags=(*STRICT_FLAGS, "-fPIC", "-shared"))
+        flags = (*STRICT_FLAGS, *floatc.strict_flags(exported.real), "-fPIC", "-shared")
+        self.lib = build_library(single, f"{name}_export", flags=flags)
         self.real = ctypes.c_double if exported.real == "double" else ctypes.c_float
         self.dtype = np.float64 if exported.real == "double" else np.float32
         self.nx = exported.nx
-        self.State = state_struct(exported.real)
+        self.State = state_struct(exported.real, exported.surface_form, exported.nx)
         vec = ctypes.POINTER(self.real)
         self.init_fn = getattr(self.lib, f"{name}_init")
         self.init_fn.argtypes = [ctypes.POINTER(self.State), vec]

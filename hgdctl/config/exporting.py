@@ -14,7 +14,7 @@ from hgdctl.config.design import Design
 from hgdctl.control.surfaces import INTEGRATIONS
 from hgdctl.core.errors import DesignError, HgdctlError
 
-#: The float check runs on the smooth scenario: the nonlinear plant is chaotically sensitive (README, Simulation).
+#: The float and s-form checks run on the smooth scenario: the nonlinear plant is chaotically sensitive (README).
 SMOOTH = {"plant.friction": False, "plant.backlash": "none"}
 
 
@@ -43,9 +43,17 @@ def record(design: Design) -> dict:
 
 
 def export_files(
-    design: Design, out_dir: str | Path, real: str = "double", ts: float | None = None, integration: str | None = None
+    design: Design,
+    out_dir: str | Path,
+    real: str = "double",
+    ts: float | None = None,
+    integration: str | None = None,
+    surface_form: str | None = None,
 ) -> ExportResult:
-    """Write the C export of a design's controller step (`hgdctl.codegen.export.export`) and return what was written."""
+    """Write the C export of a design's controller step (`hgdctl.codegen.export.export`) and return what was written.
+
+    ``surface_form`` ``z`` or ``s``; default ``s`` for QISMC with the exact prediction, else ``z``.
+    """
     if real not in REALS:
         raise HgdctlError(f"--real {real!r}: use double or float")
     d = export_design(design, ts, integration)
@@ -59,6 +67,7 @@ def export_files(
         x0=np.array(d.simulation.x0),
         plant_description="a harmonic gear drive",
         state_names=tuple(f"{s} ({u})" for s, u in zip(parts.plant.state_names, parts.plant.state_units, strict=True)),
+        form=surface_form,
     )
 
 
@@ -68,6 +77,7 @@ def sil_check(
     real: str = "double",
     ts: float | None = None,
     integration: str | None = None,
+    surface_form: str | None = None,
 ) -> sil.SilReport:
     """Export (into ``out_dir`` or a temporary folder), compile, and check the C in the loop (`hgdctl.codegen.sil`).
 
@@ -75,12 +85,17 @@ def sil_check(
     """
     d = export_design(design, ts, integration)
     with tempfile.TemporaryDirectory() as tmp:
-        exp = export_files(d, out_dir if out_dir is not None else tmp, real=real)
+        exp = export_files(d, out_dir if out_dir is not None else tmp, real=real, surface_form=surface_form)
         compiled = CompiledExport(exp)
     scenario = "design"
-    if real == "float":
+    # The float export, and the s form (it rounds differently from the simulator's z form), are checked
+    # on the smooth plant: the nonlinear loop is chaotically sensitive to rounding (README, Exporting).
+    if real == "float" or exp.surface_form == "s":
         dc = d.replace(SMOOTH)
         if not np.array_equal(closed_loop(dc).controller.params.values, closed_loop(d).controller.params.values):
-            raise HgdctlError(f"{d.source}: the smooth check scenario changes the controller; cannot check float")
+            raise HgdctlError(
+                f"{d.source}: the smooth check scenario changes the controller; cannot check the {real} "
+                f"{exp.surface_form}-form export"
+            )
         d, scenario = dc, "smooth: " + ", ".join(f"{k}={v!r}" for k, v in SMOOTH.items())
     return sil.check(closed_loop(d), compiled, scenario)

@@ -115,6 +115,8 @@ class Controller:
             anti_windup=anti_windup,
         )
         self.terms: LawTerms = law.build(ctx)
+        self.context: LawContext = ctx
+        """What the law was built on (its symbols, model and parameters), for rearranged forms of it."""
 
     # -- CasADi functions, parameters as the last input -------------------------------
     @cached_property

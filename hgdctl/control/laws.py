@@ -57,6 +57,22 @@ class LawTerms:
 
 
 @dataclass(frozen=True)
+class SurfaceLaw:
+    """A surface law's expressions at a given sliding variable s (`Qismc.at_surface`)."""
+
+    u: ca.SX
+    """The output (the command, clamped to the amplifier's limits if any)."""
+    u0: ca.SX
+    u1: ca.SX
+    b: ca.SX
+    u_cmd: ca.SX
+    u_int: ca.SX
+    """The voltage the surface integral's update uses (the applied one with anti-windup)."""
+    u1_int: ca.SX
+    """The sliding part the surface integral's update uses."""
+
+
+@dataclass(frozen=True)
 class LawContext:
     """What a law is built on: the controller's symbols, model and parameter set."""
 
@@ -215,24 +231,40 @@ class Qismc(Law):
     epsilon: float = 1.0
     integration: str = "exact"
 
+    #: The gains of b(x) and u1, in the order they are declared.
+    GAINS: ClassVar[tuple[str, ...]] = ("sigma", "zeta0", "zeta1", "lambda0", "lambda1", "eta0", "eta1")
+
     def build(self, ctx: LawContext) -> LawTerms:
         ps, m, x, z = ctx.params, ctx.model, ctx.x, ctx.z
-        g = {k: ps.add(k, getattr(self, k)) for k in ("sigma", "zeta0", "zeta1", "lambda0", "lambda1", "eta0", "eta1")}
-        eps = ps.add("epsilon", self.epsilon)
-        b = S.b_qismc(x, m.B, g["sigma"], g["zeta0"], g["zeta1"])
+        for k in self.GAINS:
+            ps.add(k, getattr(self, k))
+        ps.add("epsilon", self.epsilon)
         s = S.qismc_surface(x, z)
+        t = self.at_surface(ctx, s)
+        return LawTerms(
+            u=t.u,
+            u0=t.u0,
+            u1=t.u1,
+            s=s,
+            zdot=S.qismc_zdot(x, t.u_int, t.b, t.u1_int, m),
+            z_next=S.qismc_znext(x, z, t.u_int, t.b, t.u1_int, m, self.integration),
+            z0=S.qismc_z0(ctx.x0),
+            b=t.b,
+            u_cmd=t.u_cmd,
+        )
+
+    def at_surface(self, ctx: LawContext, s: ca.SX) -> SurfaceLaw:
+        """The law (32) at a given sliding variable ``s``: u0, u1, b(x), the output and what the integral uses.
+
+        ``ctx`` is the context the law was built in (its gains are read from ``ctx.params``); ``s``
+        any expression. `build` passes s = 1/2 x'x - z; the s form of the export
+        (`hgdctl.control.sform`) passes the s it carries, so no z appears.
+        """
+        ps, m, x = ctx.params, ctx.model, ctx.x
+        g = {k: ps.symbol(k) for k in self.GAINS}
+        b = S.b_qismc(x, m.B, g["sigma"], g["zeta0"], g["zeta1"])
         n = norm(x)
-        phi = switching(s, self.switching, eps)
+        phi = switching(s, self.switching, ps.symbol("epsilon"))
         u1 = -((g["lambda0"] + g["lambda1"] * n) * s + (g["eta0"] + g["eta1"] * n) * phi) / b
         u, u_cmd, u_int, u1_int = ctx.applied(ctx.u0, u1)
-        return LawTerms(
-            u=u,
-            u0=ctx.u0,
-            u1=u1,
-            s=s,
-            zdot=S.qismc_zdot(x, u_int, b, u1_int, m),
-            z_next=S.qismc_znext(x, z, u_int, b, u1_int, m, self.integration),
-            z0=S.qismc_z0(ctx.x0),
-            b=b,
-            u_cmd=u_cmd,
-        )
+        return SurfaceLaw(u=u, u0=ctx.u0, u1=u1, b=b, u_cmd=u_cmd, u_int=u_int, u1_int=u1_int)

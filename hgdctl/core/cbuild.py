@@ -86,10 +86,22 @@ def build_library(source: str, name: str, flags: tuple[str, ...] = CFLAGS) -> ct
     return lib
 
 
-def flatten(name: str, f: ca.Function) -> ca.Function:
-    """Return f as one SX function named ``name`` with common subexpressions merged (faster C)."""
+def flatten(name: str, f: ca.Function, joint: bool = False) -> ca.Function:
+    """Return f as one SX function named ``name`` with common subexpressions merged (faster C).
+
+    By default each output is merged on its own; with ``joint`` across all outputs, so a
+    subexpression that several outputs share (the law in a controller's step) is computed once.
+    """
     sym = f.sx_in()
-    return ca.Function(name, sym, [ca.cse(o) for o in f.call(sym)], f.name_in(), f.name_out())
+    outs = f.call(sym)
+    if not joint:
+        return ca.Function(name, sym, [ca.cse(o) for o in outs], f.name_in(), f.name_out())
+    merged = ca.cse(ca.vertcat(*[ca.vec(o) for o in outs])) if outs else ca.SX(0, 1)
+    parts, at = [], 0
+    for o in outs:
+        parts.append(ca.reshape(merged[at : at + o.numel()], o.size1(), o.size2()))
+        at += o.numel()
+    return ca.Function(name, sym, parts, f.name_in(), f.name_out())
 
 
 def work_sizes(functions: list[ca.Function]) -> dict[str, int]:
