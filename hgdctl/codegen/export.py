@@ -197,9 +197,7 @@ def texts(
         raise HgdctlError(f"{name}: a controller parameter is not finite; the C step cannot hold it")
     integration = str(getattr(controller.law, "integration", ""))
     names, shapes = list(controller.params.names), list(controller.params.shapes)
-    parameters = dict(
-        zip(names, [v.ravel().tolist() for v in map(controller.params.value, names)], strict=True)
-    )
+    parameters = dict(zip(names, [v.ravel().tolist() for v in map(controller.params.value, names)], strict=True))
     if form == "s":
         n = controller.n
         names.append("Ad_minus_I")
