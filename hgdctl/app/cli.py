@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "hgdctl.app.cmd_reproduce",
     "hgdctl.app.cmd_verify",
     "hgdctl.app.cmd_export",
+    "hgdctl.app.cmd_pil",
     "hgdctl.app.cmd_compare",
     "hgdctl.app.cmd_report",
     "hgdctl.app.cmd_tune",

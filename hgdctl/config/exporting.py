@@ -1,18 +1,24 @@
-"""The export of a design: its controller at the export's period, its record, its closed-loop check."""
+"""The export of a design: its controller at the export's period, its record, its closed-loop check,
+its cost on a target and its processor-in-the-loop check."""
 
 from __future__ import annotations
 
+import dataclasses
+import shutil
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 
-from hgdctl.codegen import sil
+from hgdctl.codegen import pil, sil
+from hgdctl.codegen import target as TG
 from hgdctl.codegen.export import REALS, CompiledExport, ExportResult, export
 from hgdctl.config.build import build, closed_loop
 from hgdctl.config.design import Design
 from hgdctl.control.surfaces import INTEGRATIONS
 from hgdctl.core.errors import DesignError, HgdctlError
+from hgdctl.sim.closedloop import ClosedLoop
 
 #: The float and s-form checks run on the smooth scenario: the nonlinear plant is chaotically sensitive (README).
 SMOOTH = {"plant.friction": False, "plant.backlash": "none"}
@@ -99,3 +105,76 @@ def sil_check(
             )
         d, scenario = dc, "smooth: " + ", ".join(f"{k}={v!r}" for k, v in SMOOTH.items())
     return sil.check(closed_loop(d), compiled, scenario)
+
+
+# -- targets and processor in the loop --------------------------------------------------------------
+def check_target(target: str, real: str | None = None) -> TG.Target:
+    """Return the target named ``target`` after checking its tools (`hgdctl.codegen.target.get_target`).
+
+    Raises `HgdctlError` (one line) for an unknown target or a missing tool; with ``real``, warns
+    (`TargetWarning`) for a double export on a core without a double-precision FPU.
+    """
+    if real is not None and real not in REALS:
+        raise HgdctlError(f"--real {real!r}: use double or float")
+    return TG.get_target(target, real=real)
+
+
+def replay_loop(design: Design, n: int = pil.PIL_SAMPLES) -> ClosedLoop:
+    """The closed loop whose states a PIL run replays: the design's controller on the smooth plant, n samples.
+
+    Logged at every sample; the smooth plant (`SMOOTH`) keeps |s| near the switching function's
+    linear range, where the nonlinear plant's s is orders of magnitude beyond it (README, On the target).
+    """
+    d = export_design(design)
+    ts = d.simulation.ts
+    return closed_loop(d.replace({**SMOOTH, "simulation.log_period": ts, "simulation.horizon": (n - 1) * ts}))
+
+
+def replay_states(design: Design, n: int = pil.PIL_SAMPLES, real: str = "double", seed: int = pil.PIL_SEED):
+    """The states (nx x n) a PIL run of ``design`` replays (`replay_loop`, `hgdctl.codegen.pil.replay_states`)."""
+    return pil.replay_states(replay_loop(design, n), real, seed)
+
+
+def target_report(design: Design, exported: ExportResult, target: str) -> TG.TargetReport:
+    """What an export of ``design`` costs on ``target``: sizes, static stack and, with QEMU, the measured stack.
+
+    Writes ``target.json`` next to the export (`hgdctl.codegen.target.write_report`).
+    """
+    t = check_target(target, exported.real)
+    measured = None
+    if t.cross and shutil.which(TG.QEMU) is not None:
+        measured = pil.measure_stack(exported, t, replay_states(design, 200, exported.real))
+    with tempfile.TemporaryDirectory(prefix="hgdctl-target-") as tmp:
+        rep = TG.analyse(exported, t.name, Path(tmp), measured)
+    TG.write_report(rep, exported.out_dir)
+    return rep
+
+
+def pil_check(
+    design: Design,
+    target: str,
+    real: str = "double",
+    n: int = pil.PIL_SAMPLES,
+    surface_form: str | None = None,
+    seed: int = pil.PIL_SEED,
+) -> pil.PilReport:
+    """Export ``design`` and run it on an emulated ``target`` against the host build (`hgdctl.codegen.pil.check`).
+
+    Raises `HgdctlError` (one line, before anything is built) for a target without an emulated
+    board, a design without a sampling period, a bad real type, a missing cross compiler or QEMU.
+    """
+    start = time.perf_counter()
+    cross = [name for name, t in TG.TARGETS.items() if t.cross]
+    if target not in cross:
+        raise HgdctlError(f"--target {target!r}: use one of {', '.join(cross)}")
+    d = export_design(design)
+    if n < 2:
+        raise HgdctlError(f"--samples {n}: replay at least 2 samples")
+    if real not in REALS:
+        raise HgdctlError(f"--real {real!r}: use double or float")
+    t = TG.get_target(target, real=real, need_qemu=True)
+    X = replay_states(d, n, real, seed)
+    with tempfile.TemporaryDirectory(prefix="hgdctl-pil-") as tmp:
+        exported = export_files(d, Path(tmp) / "export", real=real, surface_form=surface_form)
+        report = pil.check(exported, t, X, epsilon=float(d.controller.epsilon))
+    return dataclasses.replace(report, seconds=time.perf_counter() - start)

@@ -1,0 +1,52 @@
+"""``hgdctl pil``: the exported controller on an emulated Cortex-M board against the host build."""
+
+from __future__ import annotations
+
+import argparse
+
+from hgdctl.app.options import add_design_arguments
+
+PIL_TARGETS = ("cortex-m4f", "cortex-m7")
+#: Replayed samples by default (`hgdctl.codegen.pil.PIL_SAMPLES`; kept here so that --help stays fast).
+PIL_SAMPLES = 2000
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``pil``."""
+    p = sub.add_parser(
+        "pil",
+        help="run the exported step on an emulated Cortex-M (QEMU) against the host build",
+        description=(
+            "Export DESIGN, cross-compile it (arm-none-eabi-gcc, strict flags), replay a closed-loop state sequence "
+            "with measurement noise through it on QEMU's MPS2 board of the target (semihosting), compare u and s "
+            "with the host build of the same C, and report instructions per step (instructions, not cycles), "
+            "code size and measured stack. Exit 1 if target and host disagree."
+        ),
+    )
+    add_design_arguments(p)
+    p.add_argument("--target", required=True, metavar="T", help=f"emulated core: {' or '.join(PIL_TARGETS)}")
+    p.add_argument("--real", default="double", help="C floating-point type, double or float (default: %(default)s)")
+    p.add_argument("--ts", type=float, metavar="SECONDS", help="sampling period, overrides simulation.ts")
+    p.add_argument(
+        "--surface-form",
+        choices=("z", "s"),
+        help="the state carries s or the integral z (default: s for qismc with exact integration, else z)",
+    )
+    p.add_argument("--samples", type=int, default=PIL_SAMPLES, help="replayed samples (default: %(default)s)")
+    p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the PIL check, print its summary (and write --json); exit 1 if target and host disagree."""
+    from hgdctl.config.design import load_design
+    from hgdctl.config.exporting import export_design, pil_check
+    from hgdctl.core.output import atomic_write, json_text
+
+    design = export_design(load_design(args.design, args.overrides), args.ts)
+    report = pil_check(design, args.target, real=args.real, n=args.samples, surface_form=args.surface_form)
+    print(report.summary())
+    if args.json:
+        atomic_write(args.json, json_text(report.to_dict()))
+        print(f"wrote {args.json}")
+    return 0 if report.passed else 1
