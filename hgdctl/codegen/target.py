@@ -2,12 +2,13 @@
 
 A `Target` is a compiler, its architecture flags and, for the Cortex-M cores, the QEMU
 board the images run on. `build_object` compiles an export under the strict flags (and, for
-float, `floatc.FLOAT_FLAGS`); `code_size` links two probe images that differ only by the calls
-of ``<name>_init`` and ``<name>_step``, so that the difference is what the controller costs in
-flash, the library functions it pulls in (libm, libgcc's soft-float) included; `static_stack`
-walks GCC's call graph (``-fcallgraph-info=su``) from the step. `build_image` links the PIL
-harness (`hgdctl.codegen.pil`) with the minimal startup and linker script shipped as templates
-(``templates/startup.c.in``, ``link.ld.in``), whose run also measures the stack by painting it.
+float, `floatc.FLOAT_FLAGS`); `code_size` links probe images (``templates/probe.c.in``) that
+differ only by the calls of ``<name>_init`` and ``<name>_step``, so that the difference is what
+the controller costs in flash, the library functions it pulls in (libm, libgcc's soft-float)
+included; `static_stack` walks GCC's call graph (``-fcallgraph-info=su``) from the step. `link`
+builds an image with the minimal startup and linker script shipped as templates
+(``templates/startup.c.in``, ``link.ld.in``); the PIL harness (`hgdctl.codegen.pil`) run on it
+also measures the stack by painting it.
 
 ``hgdctl export DESIGN -o DIR --target T`` writes ``DIR/target.json`` (`analyse`, `write_report`;
 the design-level call, which also measures the stack under QEMU, is
@@ -37,10 +38,7 @@ SECTION_FLAGS = ("-ffunction-sections", "-fdata-sections")
 #: Stack of the bare-metal images (bytes): painted before the measured calls.
 STACK_SIZE = 16384
 #: Symbols that show double arithmetic or double math on a float build (tests, `double_symbols`).
-DOUBLE_LIBM = frozenset(
-    "acos acosh asin asinh atan atan2 atanh cbrt ceil copysign cos cosh erf erfc exp exp2 expm1 fabs floor fma "
-    "fmax fmin fmod hypot log log10 log1p log2 pow round sin sinh sqrt tan tanh trunc".split()
-)
+DOUBLE_LIBM = floatc.MATH_FUNCTIONS
 
 
 class TargetWarning(UserWarning):
