@@ -218,6 +218,17 @@ def atomic_write(path: str | Path, text: str | bytes) -> None:
         raise
 
 
+def read_bytes(path: str | Path) -> bytes:
+    """The content of ``path`` as the command will leave it: its staged version inside a transaction, else the file."""
+    tx = active()
+    if tx is not None:
+        target = _abs(path)
+        for tmp, staged in reversed(tx.staged):
+            if staged == target:
+                return tmp.read_bytes()
+    return Path(path).read_bytes()
+
+
 def place(src: str | Path, target: str | Path) -> None:
     """Move a finished file to ``target`` (staged inside a transaction, like `atomic_write`)."""
     src = Path(src)
