@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -29,6 +30,16 @@ UNWRITABLE = "/proc/hgdctl-test"
 SHORT = ["--set", "simulation.horizon=0.002"]
 #: The refusal of an unreachable scheduler must come well within its timeout (s).
 SCHEDULER_TIMEOUT = 5.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+#: A scheduler address nothing listens on (a port just freed).
+DOWN = f"tcp://127.0.0.1:{_free_port()}"
 
 
 @dataclass(frozen=True)
@@ -64,6 +75,27 @@ def _foreign_campaign(w: Path) -> None:
     db.execute("CREATE TABLE other (x)")
     db.commit()
     db.close()
+
+
+def _write_in(folder: str, name: str) -> Callable[[Path], None]:
+    def setup(w: Path) -> None:
+        (w / folder).mkdir()
+        (w / folder / name).write_text("x")
+
+    return setup
+
+
+def _paper_folder(w: Path, edit: tuple[str, str] | None) -> None:
+    """A --designs folder of the three paper designs, paper-qismc.toml broken (None: not UTF-8)."""
+    (w / "pd").mkdir()
+    for kind in ("smc", "ismc", "qismc"):
+        (w / "pd" / f"paper-{kind}.toml").write_bytes((DESIGNS / f"paper-{kind}.toml").read_bytes())
+    bad = w / "pd" / "paper-qismc.toml"
+    if edit is None:
+        bad.write_bytes(b"\xff" + bad.read_bytes())
+    else:
+        assert edit[0] in bad.read_text()
+        bad.write_text(bad.read_text().replace(*edit, 1))
 
 
 D = ("{d}",)
@@ -256,15 +288,15 @@ CASES = [
             "--out",
             "mc",
             "--scheduler",
-            "tcp://127.0.0.1:9",
+            DOWN,
             "--timeout",
             str(SCHEDULER_TIMEOUT),
         ),
-        ("--scheduler: cannot reach the Dask scheduler at tcp://127.0.0.1:9 within 5 s", "dask scheduler"),
+        (f"--scheduler: cannot reach the Dask scheduler at {DOWN} within 5 s", "dask scheduler"),
     ),
     Case(
         "mc-timeout",
-        ("montecarlo", *D, "--n", "2", "--out", "mc", "--scheduler", "tcp://127.0.0.1:9", "--timeout", "0"),
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--scheduler", DOWN, "--timeout", "0"),
         ("--timeout: must be a positive number of seconds",),
     ),
     Case("bench-sim-dt0", ("bench", "sim", "--dt", "0"), ("--dt: must be a positive, finite number (s), got 0.0",)),
@@ -311,10 +343,15 @@ CASES = [
         ("--json: f.txt/m.json:", "f.txt is a file, not a folder"),
         _write("f.txt", "x"),
     ),
+    Case(
+        "verify-suggest-proc",
+        ("verify", *D, "--suggest", f"{UNWRITABLE}/s.toml"),
+        ("--suggest: /proc/hgdctl-test/s.toml: cannot write in /proc",),
+    ),
     Case("verify-json-dir", ("verify", *D, "--json", "sub"), ("--json: sub: is a folder",), _mkdir("sub")),
     Case("tune-u-max", ("tune", *D, "--u-max", "-5"), ("--u-max: must be a positive voltage (V), got -5.0",)),
-    Case("pil-target", ("pil", *D, "--target", "cortex-m0"), ("--target: 'cortex-m0' is not an emulated core",)),
-    Case("pil-real", ("pil", *D, "--target", "cortex-m7", "--real", "half"), ("--real: 'half'; use double or float",)),
+    Case("pil-target", ("pil", *D, "--target", "cortex-m0"), ("--target 'cortex-m0': use one of cortex-m4f, cortex-m7",)),
+    Case("pil-real", ("pil", *D, "--target", "cortex-m7", "--real", "half"), ("--real 'half': use double or float",)),
     Case("pil-samples", ("pil", *D, "--target", "cortex-m7", "--samples", "0"), ("--samples: must be a positive",)),
     Case("pil-json-proc", ("pil", *D, "--target", "cortex-m7", "--json", "/proc/x.json"), ("--json: /proc/x.json",)),
     Case("pil-no-ts", ("pil", *D, "--target", "cortex-m7"), ("simulation.ts: is 0 (continuous time)",)),
@@ -399,6 +436,80 @@ CASES = [
         ("--out: mc: campaign.sqlite is not a readable campaign database",),
         _foreign_campaign,
     ),
+    # -- more of each command's own options and inputs ------------------------------------------
+    Case(
+        "set-ts-multiple",
+        ("simulate", *D, "--set", "simulation.ts=3e-5"),
+        ("--set: simulation.log_period: must be a multiple of simulation.ts = 3e-05 s",),
+    ),
+    Case(
+        "set-log-horizon",
+        ("simulate", *D, "--set", "simulation.log_period=0.01"),
+        ("--set: simulation.log_period: must not exceed the horizon",),
+    ),
+    Case("verify-kind", ("verify", *D), ("design.toml: controller.kind: verify checks the QISMC conditions only",)),
+    Case(
+        "verify-kind-set",
+        ("verify", "paper-qismc", "--set", "controller.kind=ismc"),
+        ("--set: controller.kind: verify checks the QISMC conditions only", "use --set controller.kind=qismc"),
+    ),
+    Case(
+        "verify-zeta-set",
+        ("verify", "paper-qismc", "--set", "controller.zeta0=-1"),
+        ("--set: controller.zeta0: must be >= 0",),
+    ),
+    Case(
+        "verify-box-set",
+        ("verify", "paper-qismc", "--set", "verify.box=[1, 1, 0, 1]"),
+        ("--set: verify.box: every half-width must be > 0",),
+    ),
+    Case("export-real", ("export", *D, "-o", "out", "--real", "long"), ("--real: invalid choice: 'long'",)),
+    Case("export-integration", ("export", *D, "-o", "out", "--integration", "rk4"), ("--integration: invalid choice",)),
+    Case(
+        "export-name",
+        ("export", *D, "-o", "out", "--ts", "1e-5", "--set", "name=ctl_"),
+        ("--set: name: 'ctl_' cannot prefix C symbols",),
+    ),
+    Case(
+        "report-input",
+        ("report", "d.html", "-o", "d.html"),
+        ("-o: ", "d.html: is the input design file", "--force"),
+        lambda w: (w / "d.html").write_text((w / "design.toml").read_text()),
+    ),
+    Case(
+        "reproduce-bad-design",
+        ("reproduce", "--designs", "pd", "--out", "r"),
+        ("pd/paper-qismc.toml: controller.sigma: must be > 0",),
+        lambda w: _paper_folder(w, ("sigma = 1.0", "sigma = 0.0")),
+    ),
+    Case(
+        "reproduce-utf8",
+        ("reproduce", "--designs", "pd", "--out", "r"),
+        ("pd/paper-qismc.toml: not UTF-8 text",),
+        lambda w: _paper_folder(w, None),
+    ),
+    Case(
+        "compare-set",
+        ("compare", *D, "paper-ismc", "--set", "controller.epsilon=0", "--out", "c"),
+        ("--set: controller.epsilon: must be > 0 with switching 'tanh'",),
+    ),
+    Case(
+        "mc-set-dt",
+        ("montecarlo", *D, "--n", "2", "--out", "mc", "--set", "simulation.dt=nan"),
+        ("--set: simulation.dt: must be finite, got nan",),
+    ),
+    Case(
+        "mc-not-empty",
+        ("montecarlo", *D, "--n", "2", "--out", "full"),
+        ("--out: full: is not empty and holds no campaign",),
+        lambda w: _write_in("full", "x.txt")(w),
+    ),
+    Case(
+        "designs-dir-file",
+        ("designs", "copy", "paper-smc", "f.txt"),
+        ("DIR: f.txt: is a file, not a folder",),
+        _write("f.txt", "x"),
+    ),
     # -- the shipped designs' copy ------------------------------------------------------------------
     Case(
         "designs-unknown",
@@ -460,24 +571,16 @@ def test_bad_input_is_one_line_exit_2_nothing_written(
     before = _tree(work)
     argv = [a.replace("{d}", str(work / "design.toml")) for a in case.argv]
     t0 = time.perf_counter()
-    with pytest.raises(SystemExit) if case.id in ("dt-text", "missing-option", "unknown-command") else _nothing():
+    try:
         code = main(argv)
+    except SystemExit as exc:  # argparse's own refusals (a bad option value, a missing option)
+        code = int(exc.code or 0)
     elapsed = time.perf_counter() - t0
-    if case.id in ("dt-text", "missing-option", "unknown-command"):
-        code = 2
     _, err = capsys.readouterr()
     _one_error_line(code, err, tuple(m.replace("{w}", str(work)) for m in case.message))
     assert _tree(work) == before, "something was written, moved or changed"
     if case.id == "mc-scheduler-down":
         assert elapsed < SCHEDULER_TIMEOUT + 1.0
-
-
-class _nothing:  # noqa: N801 - a null context manager that reads like pytest.raises at the call site
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, *exc: object) -> None:
-        return None
 
 
 def test_every_command_is_in_the_battery() -> None:
@@ -553,3 +656,4 @@ def test_an_export_check_that_diverges_exits_1_without_traceback(work: Path, cap
     out, err = capsys.readouterr()
     assert code == 1 and "Traceback" not in err
     assert "SIL check FAIL" in out and "diverged" in out
+    assert not (work / "out").exists()  # a verified export was asked for: none that failed is published

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -113,8 +114,14 @@ def test_pip_install_in_a_fresh_venv_runs_a_shipped_design(tmp_path: Path) -> No
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True)
     py = venv / "bin" / "python"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    # Build from a copy: setuptools writes build/ and *.egg-info beside the sources it builds.
+    src = tmp_path / "src"
+    for name in ("hgdctl", "designs"):
+        shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, src / name)
     proc = subprocess.run(
-        [str(py), "-m", "pip", "install", "-q", "--no-deps", str(ROOT)], capture_output=True, text=True, env=env
+        [str(py), "-m", "pip", "install", "-q", "--no-deps", str(src)], capture_output=True, text=True, env=env
     )
     if proc.returncode != 0 and "setuptools" in proc.stderr and "satisfies the requirement" in proc.stderr:
         pytest.skip(f"no package index reachable to build the wheel: {proc.stderr.strip().splitlines()[-1]}")
@@ -131,3 +138,12 @@ def test_pip_install_in_a_fresh_venv_runs_a_shipped_design(tmp_path: Path) -> No
     run = subprocess.run([hgdctl, "simulate", "paper-qismc"], capture_output=True, text=True, env=env, cwd=empty)
     assert run.returncode == 0, run.stderr
     assert "paper_qismc: ok" in run.stdout and list(empty.iterdir()) == []
+
+
+def test_a_closed_stdout_ends_quietly() -> None:
+    """`hgdctl designs | head -0`: no traceback, no error line, the SIGPIPE exit status."""
+    read, write = os.pipe()
+    os.close(read)
+    proc = subprocess.run([sys.executable, "-m", "hgdctl", "designs"], stdout=write, stderr=subprocess.PIPE, text=True)
+    os.close(write)
+    assert proc.returncode == 141 and proc.stderr == ""

@@ -366,7 +366,8 @@ def test_folder_with_another_campaign_is_refused(reference: Path, capsys: pytest
     base = ["montecarlo", DESIGN, *SHORT, "--n", str(N_SHORT), "--out", str(reference), "--quiet"]
     assert main([*base, "--seed", "8", "--resume"]) == 2
     assert capsys.readouterr().err.strip() == (
-        f"hgdctl: error: {reference}: holds a different campaign (seed 7 != 8); choose another --out or delete it"
+        f"hgdctl: error: --out: {reference}: holds a different campaign (seed 7 != 8); "
+        "choose another --out or delete it"
     )
     assert main([*base, "--set", "controller.eta0=5.0", "--seed", "7", "--resume"]) == 2
     assert "holds a different campaign (digest " in capsys.readouterr().err

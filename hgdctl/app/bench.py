@@ -73,7 +73,8 @@ def bench_sim(args: argparse.Namespace) -> int:
     from hgdctl.config.build import closed_loop
 
     horizon, dt = args.horizon, args.dt
-    design = paper_design("qismc").replace([f"simulation.horizon={horizon!r}", f"simulation.dt={dt!r}"])
+    design = paper_design("qismc").replace({"simulation.horizon": horizon}, source="--horizon")
+    design = design.replace({"simulation.dt": dt}, source="--dt")
     cl = closed_loop(design)
     x0 = np.array(design.simulation.x0)
     t = time.perf_counter()
@@ -221,7 +222,8 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
     from hgdctl.campaigns.store import export, read_runs
     from hgdctl.config.campaigning import campaign_of
 
-    design = paper_design("qismc").replace([f"simulation.horizon={args.horizon!r}", f"simulation.dt={args.dt!r}"])
+    design = paper_design("qismc").replace({"simulation.horizon": args.horizon}, source="--horizon")
+    design = design.replace({"simulation.dt": args.dt}, source="--dt")
     setup = campaign_of(design)
     cl = loop_of(setup)
     cl.run(warn=False)  # generate + compile, or load from the cache

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 from typing import NoReturn
@@ -54,9 +55,13 @@ def parser() -> argparse.ArgumentParser:
             "Robust sliding-mode control design for harmonic gear drives: plant -> nominal u0 -> "
             "sliding surface -> controller -> simulate -> metrics -> verify -> C export."
         ),
-        epilog="Every command that takes a DESIGN also takes --set section.key=VALUE (VALUE a TOML literal).",
+        epilog=(
+            "DESIGN is a design file or the name of a shipped design ('hgdctl designs' lists them); every command "
+            "that takes one also takes --set section.key=VALUE (VALUE a TOML literal). Outputs appear only when a "
+            "command finishes; bad input exits 2 with one line and nothing written."
+        ),
     )
-    top.add_argument("--version", action="version", version=f"hgdctl {__version__}")
+    top.add_argument("--version", action="version", version=f"hgdctl {__version__}", help="print the version and exit")
     sub = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMAND_MODULES:
@@ -78,10 +83,15 @@ def main(argv: list[str] | None = None) -> int:
             warnings.simplefilter("always")
             warnings.formatwarning = lambda msg, cat, *a, **k: f"hgdctl: warning: {msg}\n"
             with transaction(force=bool(getattr(args, "force", False))):
-                return int(args.handler(args) or 0)
+                code = int(args.handler(args) or 0)
+                sys.stdout.flush()  # a closed stdout fails here, inside the transaction, not at exit
+                return code
     except HgdctlError as exc:
         print(f"hgdctl: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # stdout closed early (| head): stop quietly, as Unix tools do; outputs not committed
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except OSError as exc:  # a file system refusal the checks could not foresee (disk full, a race)
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"hgdctl: error: {where}{exc.strerror or exc}; nothing was written", file=sys.stderr)

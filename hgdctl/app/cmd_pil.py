@@ -45,9 +45,9 @@ def run(args: argparse.Namespace) -> int:
     from hgdctl.core.output import atomic_write, declare, json_text
 
     if args.target not in PIL_TARGETS:
-        raise HgdctlError(f"--target: {args.target!r} is not an emulated core; use {' or '.join(PIL_TARGETS)}")
+        raise HgdctlError(f"--target {args.target!r}: use one of {', '.join(PIL_TARGETS)} (the emulated cores)")
     if args.real not in ("double", "float"):
-        raise HgdctlError(f"--real: {args.real!r}; use double or float")
+        raise HgdctlError(f"--real {args.real!r}: use double or float")
     if args.samples < 1:
         raise HgdctlError(f"--samples: must be a positive integer, got {args.samples}")
     if args.json:

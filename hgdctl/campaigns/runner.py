@@ -191,12 +191,12 @@ def open_folder(
     """Open (or create) the campaign database in ``out`` after checking it holds this campaign."""
     path = out / DATABASE
     if path.exists():
-        # Read-only first: a file that is not this kind of database is refused untouched.
+        # Read-only first: a file that is not this campaign's database is refused untouched.
         try:
             ro = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
             try:
                 held = identity_of(ro)
-                finished(ro)  # the runs table must be readable too
+                done = len(finished(ro))  # the runs table must be readable too
             finally:
                 ro.close()
         except sqlite3.DatabaseError as exc:
@@ -204,22 +204,18 @@ def open_folder(
                 f"--out: {out}: {DATABASE} is not a readable campaign database ({exc}); "
                 "choose another --out, or delete the file to start over"
             ) from None
-        db = connect(path)
         if held != identity:
-            db.close()
             diff = [k for k in ("digest", "seed", "n") if held.get(k) != identity[k]]
             what = ", ".join(f"{k} {held.get(k, '?')[:12]} != {identity[k][:12]}" for k in diff) or "its metadata"
-            raise CampaignError(f"{out}: holds a different campaign ({what}); choose another --out or delete it")
+            raise CampaignError(f"--out: {out}: holds a different campaign ({what}); choose another --out or delete it")
         if not resume:
-            done = len(finished(db))
-            db.close()
             raise CampaignError(
-                f"{out}: already holds this campaign ({done}/{identity['n']} runs); "
+                f"--out: {out}: already holds this campaign ({done}/{identity['n']} runs); "
                 "pass --resume to continue it or choose another --out"
             )
-        return db
+        return connect(path)
     if out.exists() and any(out.iterdir()):
-        raise CampaignError(f"{out}: is not empty and holds no campaign; choose an empty or new --out")
+        raise CampaignError(f"--out: {out}: is not empty and holds no campaign; choose an empty or new --out")
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out, prefix=".campaign-"))
     db = connect(tmp / DATABASE)
@@ -233,7 +229,8 @@ def open_folder(
 
 
 #: Address forms a Dask scheduler is reached at: scheme://host:port (tcp, tls, ws, wss, inproc, ucx).
-_SCHEDULER = re.compile(r"(tcp|tls|ws|wss|ucx)://[^\s/:]+(:\d{1,5})?|inproc://\S+")
+_HOST = r"(\[[0-9A-Fa-f:.]+\]|[^\s/:\[\]]+)"  # a name, an IPv4 address or a bracketed IPv6 address
+_SCHEDULER = re.compile(rf"(tcp|tls|ws|wss|ucx)://{_HOST}(:\d{{1,5}})?|inproc://\S+")
 
 
 def connect_scheduler(address: str, timeout: float) -> Any:
@@ -250,10 +247,11 @@ def connect_scheduler(address: str, timeout: float) -> Any:
         raise CampaignError("--scheduler needs Dask: python -m pip install 'hgdctl[cluster]'") from None
     # A Client that fails to start is closed again by its __del__, which waits 20 s more and prints a
     # traceback: reach the port first with a plain socket, within the timeout, and build the Client only then.
-    m = re.fullmatch(r"tcp://([^\s/:]+)(?::(\d+))?", address)
+    m = re.fullmatch(rf"tcp://{_HOST}(?::(\d+))?", address)
     if m:
         try:
-            socket.create_connection((m.group(1), int(m.group(2) or 8786)), timeout=timeout).close()
+            host = m.group(1).strip("[]")
+            socket.create_connection((host, int(m.group(2) or 8786)), timeout=timeout).close()
         except OSError as exc:
             raise CampaignError(
                 f"--scheduler: cannot reach the Dask scheduler at {address} within {timeout:g} s "

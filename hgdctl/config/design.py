@@ -221,9 +221,12 @@ def from_dict(data: dict[str, Any], source: str = "<dict>", origins: Mapping[str
     return design
 
 
-def _need(cond: bool, d: Design, key: str, message: str) -> None:
+def _need(cond: bool, d: Design, key: str, message: str, also: tuple[str, ...] = ()) -> None:
+    """Raise for ``key`` unless ``cond``; a rule between keys blames the first of ``key, *also`` set by an option."""
     if not cond:
-        raise DesignError(d.source_of(key), key, message)
+        keys = [k.split("[")[0] for k in (key, *also)]
+        source = next((d.origins[k] for k in keys if k in d.origins), d.source)
+        raise DesignError(source, key, message)
 
 
 def validate(d: Design) -> None:
@@ -275,7 +278,7 @@ def validate(d: Design) -> None:
     _need(s.dt >= 0, d, "simulation.dt", "must be >= 0 (s); 0 chooses it")
     _need(s.log_period > 0, d, "simulation.log_period", "must be > 0 (s)")
     _need(s.ts >= 0, d, "simulation.ts", "must be >= 0 (s); 0 is continuous time")
-    _need(s.log_period <= s.horizon, d, "simulation.log_period", "must not exceed the horizon")
+    _need(s.log_period <= s.horizon, d, "simulation.log_period", "must not exceed the horizon", ("simulation.horizon",))
     _need(s.max_steps > 0, d, "simulation.max_steps", f"must be a positive integer, got {s.max_steps}")
     # A step coarser than the log (or the controller period) would silently be shortened to it.
     coarsest, what = (s.ts, "simulation.ts") if 0 < s.ts < s.log_period else (s.log_period, "simulation.log_period")
@@ -284,6 +287,7 @@ def validate(d: Design) -> None:
         d,
         "simulation.dt",
         f"{s.dt:g} s is coarser than {what} = {coarsest:g} s; use a step <= {coarsest:g} s (or 0 to choose it)",
+        ("simulation.log_period", "simulation.ts"),
     )
     if s.ts > 0:
         _need(
@@ -291,6 +295,7 @@ def validate(d: Design) -> None:
             d,
             "simulation.log_period",
             f"must be a multiple of simulation.ts = {s.ts:g} s",
+            ("simulation.ts",),
         )
     v = d.verify
     _need(v.radius >= 0, d, "verify.radius", "must be > 0 (or 0 for the run's largest ||x||)")

@@ -18,7 +18,7 @@ def region_of(design: Design) -> Region:
     v, src = design.verify, design.source
     if v.box:
         if min(v.box) <= 0:
-            raise DesignError(src, "verify.box", "every half-width must be > 0")
+            raise DesignError(design.source_of("verify.box"), "verify.box", "every half-width must be > 0")
         return Region("box", float(np.linalg.norm(v.box)), tuple(v.box), "verify.box")
     if v.radius > 0:
         return Region("radius", v.radius, (), "verify.radius")
@@ -32,7 +32,7 @@ def region_of(design: Design) -> Region:
 
 
 def _validate(design: Design) -> None:
-    src, c = design.source, design.controller
+    c = design.controller
     if c.kind != "qismc":
         applies = (
             "for SMC and ISMC only the uncertainty bounds of Assumptions 1-3 apply; (31) and (33)-(36) belong "
@@ -41,15 +41,19 @@ def _validate(design: Design) -> None:
             else "there is no sliding layer to verify"
         )
         raise DesignError(
-            src,
+            design.source_of("controller.kind"),
             "controller.kind",
             f"verify checks the QISMC conditions only, got {c.kind!r} ({applies}); use --set controller.kind=qismc",
         )
     for key in ("zeta0", "zeta1"):
         if getattr(c, key) < 0:
-            raise DesignError(src, f"controller.{key}", "must be >= 0 so that b(x) >= sigma > 0, (19)")
+            raise DesignError(
+                design.source_of(f"controller.{key}"),
+                f"controller.{key}",
+                "must be >= 0 so that b(x) >= sigma > 0, (19)",
+            )
     if design.verify.samples < 1:
-        raise DesignError(src, "verify.samples", "must be >= 1")
+        raise DesignError(design.source_of("verify.samples"), "verify.samples", "must be >= 1")
 
 
 def verify(design: Design) -> VerifyReport:

@@ -181,6 +181,13 @@ def declare(path: str | Path, option: str, folder: bool = False) -> Path:
     return tx.declare(path, option, folder)
 
 
+def discard() -> None:
+    """Drop every output staged so far by the open transaction (a command whose result must not be published)."""
+    tx = active()
+    if tx is not None:
+        tx.abort()
+
+
 def protect(path: str | Path, what: str = "input") -> None:
     """Protect an input file from being overwritten by the open transaction's outputs (no-op without one)."""
     tx = active()

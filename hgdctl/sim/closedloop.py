@@ -47,6 +47,7 @@ from hgdctl.sim.steps import (
     DENSE_CHECK,
     MIN_AUTO_STEP,
     RK4_REAL_LIMIT,
+    CostError,
     check_cost,
     check_step,
     max_spectral_radius,
@@ -341,16 +342,25 @@ class ClosedLoop:
             if rho * h <= AUTO_STABILITY_RATIO * (1 + 1e-9) or h <= MIN_AUTO_STEP * (1 + 1e-9):
                 break
             # At most a factor 4 per refinement: an unstable pilot run can show spurious huge modes.
-            h, n_log, m, n_sub = self.timing(nice_floor(max(h / 4, AUTO_STABILITY_RATIO / rho, MIN_AUTO_STEP)))
-            self._check_cost(h, n_log, m, n_sub, check)
+            refined = self.timing(nice_floor(max(h / 4, AUTO_STABILITY_RATIO / rho, MIN_AUTO_STEP)))
+            try:
+                self._check_cost(*refined, check)
+            except CostError:  # a refinement beyond the budget is not run: the coarse-step warning says so
+                break
+            h, n_log, m, n_sub = refined
             result, dense = self._run(p, x0, d, h, n_log, m, n_sub, check)
             rho = self.trajectory_radius(dense, p)
         result = dataclasses.replace(result, rho_h=rho * result.dt)
         if warn and result.rho_h > RK4_REAL_LIMIT and math.isfinite(rho):
+            need = nice_floor(AUTO_STABILITY_RATIO / rho)
+            fix = (
+                f"use simulation.dt <= {need:.2g} (or 0 to choose it)"
+                if need >= MIN_AUTO_STEP
+                else f"it would need dt <= {need:.2g}, below the {MIN_AUTO_STEP:g} s floor: lower the gains"
+            )
             warnings.warn(
                 f"{self.source}: dt = {result.dt:.3g} s is too coarse: |lambda_max| dt reaches "
-                f"{result.rho_h:.3g} along the run, beyond RK4's stability limit {RK4_REAL_LIMIT}; use "
-                f"simulation.dt <= {nice_floor(AUTO_STABILITY_RATIO / rho):.2g} (or 0 to choose it)",
+                f"{result.rho_h:.3g} along the run, beyond RK4's stability limit {RK4_REAL_LIMIT}; {fix}",
                 CoarseStepWarning,
                 stacklevel=2,
             )
