@@ -350,7 +350,9 @@ CASES = [
     ),
     Case("verify-json-dir", ("verify", *D, "--json", "sub"), ("--json: sub: is a folder",), _mkdir("sub")),
     Case("tune-u-max", ("tune", *D, "--u-max", "-5"), ("--u-max: must be a positive voltage (V), got -5.0",)),
-    Case("pil-target", ("pil", *D, "--target", "cortex-m0"), ("--target 'cortex-m0': use one of cortex-m4f, cortex-m7",)),
+    Case(
+        "pil-target", ("pil", *D, "--target", "cortex-m0"), ("--target 'cortex-m0': use one of cortex-m4f, cortex-m7",)
+    ),
     Case("pil-real", ("pil", *D, "--target", "cortex-m7", "--real", "half"), ("--real 'half': use double or float",)),
     Case("pil-samples", ("pil", *D, "--target", "cortex-m7", "--samples", "0"), ("--samples: must be a positive",)),
     Case("pil-json-proc", ("pil", *D, "--target", "cortex-m7", "--json", "/proc/x.json"), ("--json: /proc/x.json",)),
