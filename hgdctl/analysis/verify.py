@@ -456,6 +456,11 @@ def verify_loop(
     law = controller.law
     if not isinstance(law, Qismc):
         raise VerifyError(f"{source}: controller.kind: verify checks the QISMC conditions only, got {law.kind!r}")
+    if law.weighted:
+        raise VerifyError(
+            f"{source}: controller.surface_weight: the conditions are derived for the paper's P = I only; "
+            "verify the identity-weighted design (--set controller.surface_weight=identity)"
+        )
     if law.zeta0 < 0 or law.zeta1 < 0:
         raise VerifyError(f"{source}: controller.zeta0, zeta1: must be >= 0 so that b(x) >= sigma > 0, (19)")
     try:

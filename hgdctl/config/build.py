@@ -13,13 +13,15 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+import scipy.linalg
 
 from hgdctl.config.choices import LAWS
 from hgdctl.config.design import Design
 from hgdctl.control.controller import Controller
-from hgdctl.control.laws import Law, Smc
+from hgdctl.control.laws import Law, Qismc, Smc
 from hgdctl.control.nominal import NominalDesign, design_nominal
 from hgdctl.control.spec import NominalSpec
+from hgdctl.core.errors import DesignError
 from hgdctl.model.base import PlantModel
 from hgdctl.model.plant import HarmonicDrive
 from hgdctl.sim.closedloop import ClosedLoop
@@ -36,13 +38,46 @@ class Parts:
     controller: Controller
 
 
-def make_law(design: Design) -> Law:
-    """Return the sliding-mode law of ``controller.kind`` with the design's gains."""
+def surface_weight(design: Design, A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[float, ...]:
+    """The QISMC surface weight P (row-major), or () for the paper's identity.
+
+    ``lyapunov``: P solves (A - B K)'P + P (A - B K) = -Q_s (scipy's Lyapunov solver), so that
+    1/2 x'P x decreases along the nominal closed loop at the rate 1/2 x'Q_s x.
+    """
+    c = design.controller
+    if c.surface_weight == "identity":
+        return ()
+    n = A.shape[0]
+    if c.surface_weight == "explicit":
+        P = np.asarray(c.surface_p, dtype=float).reshape(n, n)
+    else:
+        q = c.surface_q or design.nominal.Q or (1.0,) * n
+        acl = A - B @ K
+        P = scipy.linalg.solve_continuous_lyapunov(acl.T, -np.diag(q))
+        P = 0.5 * (P + P.T)
+        if not np.min(np.linalg.eigvalsh(P)) > 0:
+            raise DesignError(
+                design.source_of("controller.surface_weight"),
+                "controller.surface_weight",
+                "'lyapunov' needs a stable nominal closed loop A - B K and surface_q > 0; P is not positive definite",
+            )
+    return tuple(float(v) for v in P.ravel())
+
+
+def make_law(
+    design: Design, A: np.ndarray | None = None, B: np.ndarray | None = None, K: np.ndarray | None = None
+) -> Law:
+    """Return the sliding-mode law of ``controller.kind`` with the design's gains (the nominal model for P)."""
     cls = LAWS[design.controller.kind]
     spec = design.controller
     kwargs = {f.name: getattr(spec, f.name) for f in dataclasses.fields(cls) if hasattr(spec, f.name)}  # type: ignore[arg-type]
     if cls is Smc:
         kwargs["C"] = tuple(design.nominal.C)
+    if cls is Qismc and spec.surface_weight != "identity":
+        if A is None or B is None or K is None:
+            parts = build(design)
+            return parts.law
+        kwargs["P"] = surface_weight(design, A, B, K)
     return cls(**kwargs)
 
 
@@ -80,7 +115,7 @@ def build(design: Design, ts: float | None = None) -> Parts:
         design.nominal.method, "nominal.method"
     )
     nominal = design_nominal(nominal_spec(design, plant), plant.nominal_ss(), design.source_of(key))
-    law = make_law(design)
+    law = make_law(design, plant.A, plant.B, nominal.K)
     period = design.simulation.ts if ts is None else ts
     controller = Controller(
         law,

@@ -28,4 +28,5 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("controller", "switching"): tuple(SWITCHING),
     ("controller", "integration"): INTEGRATIONS,
     ("controller", "anti_windup"): ("applied", "none"),
+    ("controller", "surface_weight"): ("identity", "lyapunov", "explicit"),
 }

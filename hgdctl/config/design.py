@@ -271,6 +271,25 @@ def validate(d: Design) -> None:
         )
         _need(n.R > 0, d, "nominal.R", "must be > 0")
     _need(c.sigma > 0, d, "controller.sigma", "must be > 0, (19) needs b(x) >= sigma > 0")
+    if c.surface_weight == "explicit":
+        import numpy as np
+
+        ok = len(c.surface_p) == nx * nx
+        if ok:
+            P = np.array(c.surface_p).reshape(nx, nx)
+            ok = bool(np.allclose(P, P.T, rtol=1e-12, atol=0.0) and np.min(np.linalg.eigvalsh(0.5 * (P + P.T))) > 0)
+        _need(
+            ok, d, "controller.surface_p", f"expected {nx * nx} numbers (row by row) of a symmetric positive definite P"
+        )
+    if c.surface_weight == "lyapunov":
+        _need(
+            len(c.surface_q) in (0, nx) and min(c.surface_q, default=1.0) > 0,
+            d,
+            "controller.surface_q",
+            f"expected {nx} positive diagonal weights (or [] for nominal.Q)",
+        )
+    if c.surface_weight != "identity":
+        _need(c.kind == "qismc", d, "controller.surface_weight", "a weighted surface is a QISMC surface; use identity")
     if c.switching in ("sat", "tanh"):
         _need(c.epsilon > 0, d, "controller.epsilon", f"must be > 0 with switching {c.switching!r}")
     _need(len(s.x0) == nx, d, "simulation.x0", f"expected {nx} entries [{states}]")

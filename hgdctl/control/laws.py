@@ -132,7 +132,11 @@ class Law(ABC):
         """The runtime gains by parameter name (the names this law declares)."""
         if not dataclasses.is_dataclass(self):
             return {}
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in self.structural}
+        return {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.name not in self.structural and getattr(self, f.name) != ()
+        }
 
 
 def _zero_integral(ctx: LawContext, u0: ca.SX, u1: ca.SX, s: ca.SX) -> LawTerms:
@@ -233,6 +237,9 @@ class Qismc(Law):
     switching: str
     epsilon: float
     integration: str
+    P: tuple[float, ...] = ()
+    """Weight of the surface s = 1/2 x'P x - z, row-major n x n, symmetric positive definite; empty: the
+    paper's identity (the law is then exactly the paper's, no multiplication by P)."""
 
     #: The gains of b(x) and u1, in the order they are declared.
     GAINS: ClassVar[tuple[str, ...]] = ("sigma", "zeta0", "zeta1", "lambda0", "lambda1", "eta0", "eta1")
@@ -242,19 +249,35 @@ class Qismc(Law):
         for k in self.GAINS:
             ps.add(k, getattr(self, k))
         ps.add("epsilon", self.epsilon)
-        s = S.qismc_surface(x, z)
+        P = self.weight(ctx)
+        s = S.qismc_surface(x, z, P)
         t = self.at_surface(ctx, s)
         return LawTerms(
             u=t.u,
             u0=t.u0,
             u1=t.u1,
             s=s,
-            zdot=S.qismc_zdot(x, t.u_int, t.b, t.u1_int, m),
-            z_next=S.qismc_znext(x, z, t.u_int, t.b, t.u1_int, m, self.integration),
-            z0=S.qismc_z0(ctx.x0),
+            zdot=S.qismc_zdot(x, t.u_int, t.b, t.u1_int, m, P),
+            z_next=S.qismc_znext(x, z, t.u_int, t.b, t.u1_int, m, self.integration, P),
+            z0=S.qismc_z0(ctx.x0, P),
             b=t.b,
             u_cmd=t.u_cmd,
         )
+
+    @property
+    def weighted(self) -> bool:
+        """Whether the surface has a weight P other than the paper's identity."""
+        return bool(self.P)
+
+    def weight(self, ctx: LawContext) -> ca.SX | None:
+        """The surface weight P as a runtime parameter ``P`` (declared on first use), or None for the identity."""
+        if not self.P:
+            return None
+        if "P" not in ctx.params:
+            n = ctx.A.shape[0]
+            P = np.asarray(self.P, dtype=float).reshape(n, n)
+            ctx.params.add("P", P)
+        return ca.reshape(ctx.params.symbol("P"), ctx.A.shape[0], ctx.A.shape[0])
 
     def at_surface(self, ctx: LawContext, s: ca.SX) -> SurfaceLaw:
         """The law (32) at a given sliding variable ``s``: u0, u1, b(x), the output and what the integral uses.
@@ -265,7 +288,7 @@ class Qismc(Law):
         """
         ps, m, x = ctx.params, ctx.model, ctx.x
         g = {k: ps.symbol(k) for k in self.GAINS}
-        b = S.b_qismc(x, m.B, g["sigma"], g["zeta0"], g["zeta1"])
+        b = S.b_qismc(x, m.B, g["sigma"], g["zeta0"], g["zeta1"], self.weight(ctx))
         n = norm(x)
         phi = switching(s, self.switching, ps.symbol("epsilon"))
         u1 = -((g["lambda0"] + g["lambda1"] * n) * s + (g["eta0"] + g["eta1"] * n) * phi) / b

@@ -41,7 +41,7 @@ INIT_OUT = ("s_pred", "x_prev", "dx_pred")
 def supports(controller: Controller) -> bool:
     """Return whether the s form exists for this controller (QISMC with the exact prediction, ts > 0)."""
     law = controller.law
-    return isinstance(law, Qismc) and law.integration == "exact" and controller.ts > 0
+    return isinstance(law, Qismc) and law.integration == "exact" and controller.ts > 0 and not law.weighted
 
 
 def _check(controller: Controller) -> Qismc:

@@ -61,6 +61,13 @@ class ControllerSpec:
     """SMC reaching rate k in u = (CB)^-1 (-CAx - k s - eta phi(s)) (1/s)."""
     smc_eta: float = 4.0
     """SMC switching gain eta (units of s per second)."""
+    surface_weight: str = "identity"
+    """QISMC surface s = 1/2 x'P x - z: ``identity`` (P = I, the paper), ``lyapunov`` (P solves
+    (A - B K)'P + P (A - B K) = -Q_s with Q_s = diag(surface_q)) or ``explicit`` (P = surface_p)."""
+    surface_q: tuple[float, ...] = ()
+    """Diagonal of Q_s for ``lyapunov``; empty: the LQR weight nominal.Q (or the identity)."""
+    surface_p: tuple[float, ...] = ()
+    """P for ``explicit``: n x n numbers, row by row, symmetric positive definite."""
     anti_windup: str = "applied"
     """With an amplifier limit (``plant.u_max``, ``plant.i_max``): ``applied`` advances the surface integral
     with the voltage actually applied (so s keeps its meaning under saturation), ``none`` with the command."""

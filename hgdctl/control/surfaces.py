@@ -34,33 +34,40 @@ class SurfaceModel:
     ts: ca.SX
 
 
-def b_qismc(x: ca.SX, B: ca.SX, sigma: ca.SX, zeta0: ca.SX, zeta1: ca.SX) -> ca.SX:
-    """b(x) = sigma + zeta0 ||x|| + zeta1 ||x||^2 + |x'B|, (19)."""
+def _px(x: ca.SX, P: ca.SX | None) -> ca.SX:
+    """P x, or x for the paper's identity weight (None: no multiplication at all, bit for bit the paper's law)."""
+    return x if P is None else P @ x
+
+
+def b_qismc(x: ca.SX, B: ca.SX, sigma: ca.SX, zeta0: ca.SX, zeta1: ca.SX, P: ca.SX | None = None) -> ca.SX:
+    """b(x) = sigma + zeta0 ||x|| + zeta1 ||x||^2 + |x'P B|, (19) (P = I in the paper)."""
     n = norm(x)
-    return sigma + zeta0 * n + zeta1 * n**2 + ca.fabs(ca.dot(x, B))
+    return sigma + zeta0 * n + zeta1 * n**2 + ca.fabs(ca.dot(_px(x, P), B))
 
 
-def qismc_surface(x: ca.SX, z: ca.SX) -> ca.SX:
-    """s = 1/2 x'x - z (z carries 1/2 x0'x0 plus the integral of (18))."""
-    return 0.5 * ca.dot(x, x) - z
+def qismc_surface(x: ca.SX, z: ca.SX, P: ca.SX | None = None) -> ca.SX:
+    """s = 1/2 x'P x - z (z carries 1/2 x0'P x0 plus the integral of (18)); P = I in the paper."""
+    return 0.5 * ca.dot(x, _px(x, P)) - z
 
 
-def qismc_z0(x0: ca.SX) -> ca.SX:
-    """z(0) = 1/2 x0'x0, so that s(0) = 0."""
-    return 0.5 * ca.dot(x0, x0)
+def qismc_z0(x0: ca.SX, P: ca.SX | None = None) -> ca.SX:
+    """z(0) = 1/2 x0'P x0, so that s(0) = 0."""
+    return 0.5 * ca.dot(x0, _px(x0, P))
 
 
-def qismc_zdot(x: ca.SX, u: ca.SX, b: ca.SX, u1: ca.SX, m: SurfaceModel) -> ca.SX:
-    """dz/dt = x'(A x + B u) - b(x) u1, the integrand of (18)."""
-    return ca.dot(x, m.A @ x + m.B * u) - b * u1
+def qismc_zdot(x: ca.SX, u: ca.SX, b: ca.SX, u1: ca.SX, m: SurfaceModel, P: ca.SX | None = None) -> ca.SX:
+    """dz/dt = x'P(A x + B u) - b(x) u1, the integrand of (18) with the weight P."""
+    return ca.dot(_px(x, P), m.A @ x + m.B * u) - b * u1
 
 
-def qismc_znext(x: ca.SX, z: ca.SX, u: ca.SX, b: ca.SX, u1: ca.SX, m: SurfaceModel, integration: str) -> ca.SX:
-    """z after one sample (README, Simulation)."""
+def qismc_znext(
+    x: ca.SX, z: ca.SX, u: ca.SX, b: ca.SX, u1: ca.SX, m: SurfaceModel, integration: str, P: ca.SX | None = None
+) -> ca.SX:
+    """z after one sample (README, Simulation): the exact nominal prediction xh, 1/2 (xh'P xh - x'P x) - Ts b u1."""
     if integration == "exact":
         xh = m.Ad @ x + m.Bd * u
-        return z + 0.5 * (ca.dot(xh, xh) - ca.dot(x, x)) - m.ts * b * u1
-    return z + m.ts * qismc_zdot(x, u, b, u1, m)
+        return z + 0.5 * (ca.dot(xh, _px(xh, P)) - ca.dot(x, _px(x, P))) - m.ts * b * u1
+    return z + m.ts * qismc_zdot(x, u, b, u1, m, P)
 
 
 def ismc_surface(x: ca.SX, z: ca.SX, G: ca.SX) -> ca.SX:

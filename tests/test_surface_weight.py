@@ -1,0 +1,89 @@
+"""The weighted quadratic surface s = 1/2 x'P x - z: P by Lyapunov, the law against closed forms."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import hgdctl
+from hgdctl.app.cli import main
+from hgdctl.config.build import build
+from hgdctl.config.design import load_design
+
+DESIGNS = Path(__file__).resolve().parents[1] / "designs"
+#: Lyapunov residual relative to ||Q_s||; closed forms of the weighted law against CasADi.
+LYAP_RTOL = 1e-8
+SDOT_RTOL = 1e-9
+
+
+def _weighted(*extra: str):
+    return load_design(
+        DESIGNS / "paper-qismc.toml", ["simulation.horizon=0.002", 'controller.surface_weight="lyapunov"', *extra]
+    )
+
+
+def test_lyapunov_weight_solves_its_equation() -> None:
+    d = _weighted("controller.surface_q=[1.0, 2.0, 3.0, 4.0]")
+    parts = build(d)
+    P = np.array(parts.law.P).reshape(4, 4)
+    acl = parts.plant.A - parts.plant.B @ parts.nominal.K
+    residual = acl.T @ P + P @ acl + np.diag([1.0, 2.0, 3.0, 4.0])
+    assert np.max(np.abs(residual)) <= LYAP_RTOL * 4.0 * np.abs(acl).max() * np.abs(P).max()
+    assert np.allclose(P, P.T) and np.min(np.linalg.eigvalsh(P)) > 0
+
+
+def test_identity_weight_is_the_paper_law_bit_for_bit() -> None:
+    d = load_design(DESIGNS / "paper-qismc.toml", ["simulation.horizon=0.002"])
+    same = d.replace({"controller.surface_weight": "identity"})
+    a, b = hgdctl.simulate(d), hgdctl.simulate(same)
+    assert np.array_equal(a.u, b.u) and np.array_equal(a.states, b.states)
+    explicit = d.replace({"controller.surface_weight": "explicit", "controller.surface_p": np.eye(4).ravel().tolist()})
+    c = hgdctl.simulate(explicit)  # P = I through the weighted path: the same law up to rounding
+    assert np.allclose(c.states[:, :5], a.states[:, :5], rtol=1e-9, atol=1e-12)
+
+
+def test_weighted_sdot_from_casadi_equals_its_closed_form() -> None:
+    """ds/dt along the nominal flow: x'P(Ax + Bu) - zdot = b u1 (the P form of (38) without uncertainty)."""
+    d = _weighted()
+    ct = build(d).controller
+    P = np.array(ct.law.P).reshape(4, 4)
+    A, B = build(d).plant.A, build(d).plant.B
+    x, z, t = ct.x, ct.z, ct.terms
+    xdot = ca.DM(A) @ x + ca.DM(B) @ t.u
+    sdot = ca.jtimes(t.s, ca.vertcat(x, z), ca.vertcat(xdot, t.zdot))
+    f = ca.Function("f", [x, z, ct.params.sym], [sdot, t.b * t.u1, t.b])
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        xv = rng.normal(size=4) * np.array([1.0, 1e3, 0.05, 10.0])
+        zv = 0.5 * xv @ P @ xv + rng.normal()
+        a, want, b = (float(v) for v in f(xv, zv, ct.params.values))
+        assert a == pytest.approx(want, rel=SDOT_RTOL, abs=SDOT_RTOL * abs(float(xv @ P @ xv)))
+        assert b == pytest.approx(1.0 + abs(xv @ P @ B.ravel()), rel=1e-12)  # sigma = 1, zeta = 0
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("controller.surface_p=[1.0, 0.0, 0.0, 1.0]", "controller.surface_p: expected 16 numbers"),
+        (
+            "controller.surface_p=[1.0, 2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]",
+            "symmetric positive definite",
+        ),
+    ],
+)
+def test_bad_weight_is_one_line_exit_2(override: str, message: str, capsys) -> None:
+    rc = main(
+        [
+            "simulate",
+            str(DESIGNS / "paper-qismc.toml"),
+            "--set",
+            'controller.surface_weight="explicit"',
+            "--set",
+            override,
+        ]
+    )
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and message in err, err
