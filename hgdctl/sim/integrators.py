@@ -13,7 +13,8 @@ output (steps are never shortened to hit a log instant), a piecewise-constant di
 (one value per log interval, the last entries of p) restarts the integrator only where it
 changes, and the outputs' **true peaks** (max and min) are taken over every accepted step's
 end and `PEAK_POINTS` equally spaced interior points of its dense output (theta = i / 5), a new
-interior extremum being refined by up to 4 parabolic steps on the dense output; they do not
+interior extremum (or one at the common end of two steps) being refined by a Brent-style search
+(parabolic steps, golden-section steps on cusps such as the |x'B| kink of b(x)) on the dense output; they do not
 depend on the log period. Sizes are read from the CasADi Functions. A run that stops early
 (non-finite value, step-size underflow, max_steps) says so in `status` and is never ``ok``.
 `StepStats.stiff_steps` counts the steps limited by stability rather than accuracy (Hairer's
