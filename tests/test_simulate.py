@@ -1,4 +1,7 @@
-"""Closed-loop simulation against exact answers: expm, RK4's order, surface properties."""
+"""Closed-loop simulation against exact answers: expm, RK4's order and step policy, surface properties.
+
+The step-policy tests pin ``method="rk4"`` (the default is the adaptive method, tested in
+tests/test_adaptive_loop.py)."""
 
 from __future__ import annotations
 
@@ -54,7 +57,7 @@ def test_halving_the_automatic_step_converges_on_the_paper_scenario() -> None:
         for unc in ("false", "true"):
             d = load_design(f"designs/paper-{kind}.toml", [f"plant.uncertainty={unc}"])
             cl = closed_loop(d)
-            ra = cl.run()
+            ra = cl.run(method="rk4")
             a, b = metrics(ra), metrics(cl.run(dt=ra.dt / 2))
             for key in ("max_overshoot", "max_abs_u", "int_e2"):
                 va, vb = getattr(a, key), getattr(b, key)
@@ -69,7 +72,7 @@ def test_qismc_at_a_coarse_step_is_flagged_and_wrong() -> None:
     cl = closed_loop(d)
     with pytest.warns(CoarseStepWarning, match="along the run"):
         coarse = cl.run(dt=1e-6)
-    fine = cl.run()
+    fine = cl.run(method="rk4")
     assert coarse.rho_h > RK4_REAL_LIMIT and fine.rho_h <= AUTO_STABILITY_RATIO
     assert metrics(coarse).max_abs_u < 0.9 * metrics(fine).max_abs_u
 
@@ -85,7 +88,7 @@ def test_ismc_surface_starts_at_zero() -> None:
 
 
 def test_qismc_keeps_s_at_zero_on_the_linear_nominal_plant() -> None:
-    r = closed_loop(Design().replace(LINEAR)).run()
+    r = closed_loop(Design().replace(LINEAR)).run(method="rk4")
     scale = np.max(0.5 * np.sum(r.states**2, axis=0))  # size of the terms s is made of
     assert np.max(np.abs(r.s)) < 1e-9 * scale
     assert r.s[0] == 0.0
@@ -94,8 +97,8 @@ def test_qismc_keeps_s_at_zero_on_the_linear_nominal_plant() -> None:
 def test_sampled_exact_prediction_keeps_s_small_and_euler_drifts() -> None:
     """On the nominal plant at Ts = 1e-5 the exact update keeps s ~ 0, Euler does not."""
     base = [*LINEAR, "simulation.ts=1e-5"]
-    exact = closed_loop(Design().replace(base)).run()
-    euler = closed_loop(Design().replace([*base, 'controller.integration="euler"'])).run()
+    exact = closed_loop(Design().replace(base)).run(method="rk4")
+    euler = closed_loop(Design().replace([*base, 'controller.integration="euler"'])).run(method="rk4")
     assert np.max(np.abs(exact.s)) < 1e-2
     assert np.max(np.abs(euler.s)) > 1e6
     assert metrics(exact).max_overshoot == pytest.approx(0.0467, abs=5e-4)
@@ -127,7 +130,7 @@ def test_auto_step_from_the_largest_jacobian_eigenvalue() -> None:
     cl = closed_loop(d)
     x0 = np.array(d.simulation.x0)
     rho0 = cl.spectral_radius(x0, cl.controller.init(x0))
-    r = cl.run()
+    r = cl.run(method="rk4")
     assert r.dt * rho0 <= AUTO_STEP_RATIO  # accuracy at x0
     assert r.rho_h <= AUTO_STABILITY_RATIO  # stability along the run (refined)
     # The refinement was needed here: the stiff mode is not visible at x0.
@@ -135,7 +138,7 @@ def test_auto_step_from_the_largest_jacobian_eigenvalue() -> None:
 
 
 def test_coarse_step_is_warned() -> None:
-    d = Design().replace(["simulation.dt=1e-5", "simulation.horizon=0.001"])
+    d = Design().replace(['simulation.method="rk4"', "simulation.dt=1e-5", "simulation.horizon=0.001"])
     with pytest.warns(CoarseStepWarning, match="too coarse"):
         r = closed_loop(d).run()
     assert r.rho_h > RK4_REAL_LIMIT

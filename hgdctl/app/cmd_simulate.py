@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_design_arguments(p)
     p.add_argument("--json", metavar="FILE", help="write the metrics (and their conventions) as JSON")
     p.add_argument("--plot", metavar="FILE", help="write e, u and s against time as PNG")
-    p.add_argument("--dt", type=float, help="RK4 step (s), overrides simulation.dt")
+    p.add_argument("--dt", type=float, help="a fixed RK4 step (s): runs simulation.method = rk4 at this step")
     p.set_defaults(handler=run)
 
 
@@ -31,18 +31,27 @@ def run(args: argparse.Namespace) -> int:
 
     design = load_design(args.design, args.overrides)
     result = simulate(design, dt=args.dt)
+    if result.time.size < 2:  # stopped at once: no metrics to score
+        print(f"{design.name}: {result.status} at t = {result.time[-1]:g} s, {result.integration}")
+        return 1
     m = metrics(result)
-    print(f"{design.name}: {result.status}, dt = {result.dt:.3g} s, ts = {result.ts:g} s")
+    print(f"{design.name}: {result.status}, {result.integration}, ts = {result.ts:g} s")
     print(format_table({design.name: m}, log_period=m.log_period))
     if args.json:
         payload = {k: getattr(m, k) for k in KEYS}
         payload.update(
             log_period=m.log_period,
-            conventions=conventions(m.log_period),
+            conventions=conventions(m.log_period, m.peaks),
             status=result.status,
             design=design.name,
             dt=result.dt,
+            method=result.method,
+            integration=result.integration,
         )
+        if result.stats is not None:
+            payload.update(
+                accepted=result.stats.accepted, rejected=result.stats.rejected, min_step=result.stats.min_step
+            )
         atomic_write(args.json, json_text(payload))
     if args.plot:
         from hgdctl.app.plotting import plot_run  # matplotlib only when a plot is asked for

@@ -35,7 +35,7 @@ from hgdctl.config.design import Design, load_design
 from hgdctl.control.nominal import NominalDesign, design_nominal
 from hgdctl.core.output import atomic_write, json_text
 from hgdctl.sim.closedloop import ClosedLoop
-from hgdctl.sim.metrics import KEYS, UNITS, Metrics, conventions, format_table, metrics
+from hgdctl.sim.metrics import KEYS, UNITS, Metrics, conventions, format_table, metrics, peak_source
 from hgdctl.sim.result import SimResult
 
 #: Environment variable read by the notebooks: simulated horizon (s), to run them quickly in tests.
@@ -127,12 +127,14 @@ class Explorer:
     design : Design
         The base design: plant, simulation scenario and the loop's structure.
     warn : bool
-        Let `hgdctl.sim.closedloop.CoarseStepWarning` through when a variant's fast poles make the
-        RK4 step too coarse.
+        RK4 only: let `hgdctl.sim.closedloop.CoarseStepWarning` through when a variant's fast poles
+        make the RK4 step too coarse.
     dt : float, optional
-        RK4 step of every variant (s). Default: the base design's ``simulation.dt`` or, when
-        that is 0, the automatic step of the base design, found once; each variant's run is
-        still checked against it (``warn``).
+        A fixed RK4 step for every variant (s), which selects RK4. Default: the base design's
+        method; with ``simulation.method = "adaptive"`` every variant runs at the design's
+        tolerances (each finds its own steps), with ``"rk4"`` at ``simulation.dt`` or, when that
+        is 0, the automatic step of the base design, found once; each variant's run is still
+        checked against it (``warn``).
 
     Notes
     -----
@@ -147,10 +149,13 @@ class Explorer:
         self.warn = warn
         self.loop: ClosedLoop = closed_loop(design)
         self._dt = dt or design.simulation.dt or None
+        self.rk4 = bool(dt) or design.simulation.method == "rk4"
 
     @property
-    def dt(self) -> float:
-        """The RK4 step of the variants (s), found from the base design on first use."""
+    def dt(self) -> float | None:
+        """The RK4 step of the variants (s), found from the base design on first use; None for the adaptive method."""
+        if not self.rk4:
+            return None
         if self._dt is None:
             self._dt = self.loop.run(warn=False).dt
         return self._dt
@@ -221,7 +226,7 @@ def _exploration(
 def explore(design: Design, label: str | None = None, dt: float | None = None, warn: bool = True) -> Exploration:
     """Evaluate a design as it stands (its own compiled loop and parameters, as `simulate` does).
 
-    ``dt`` overrides the RK4 step (s); default the design's own choice. ``warn`` as in `Explorer`.
+    ``dt`` is a fixed RK4 step (s), which selects RK4; default the design's own method. ``warn`` as in `Explorer`.
     """
     t0 = time.perf_counter()
     loop = closed_loop(design)
@@ -298,13 +303,19 @@ class Comparison:
                 "name": v.design.name,
                 "source": v.design.source,
                 "status": v.result.status,
+                "method": v.result.method,
+                "integration": v.result.integration,
                 "dt": v.result.dt,
                 "log_period": v.metrics.log_period,
             }
+            st = v.result.stats
+            if st is not None:
+                row.update(accepted=st.accepted, rejected=st.rejected, min_step=st.min_step)
             row.update({k: getattr(v.metrics, k) for k in KEYS})
             row["eigenvalues"] = [[float(z.real), float(z.imag)] for z in v.eigenvalues]
             rows.append(row)
-        return {"conventions": conventions(log[0] if len(log) == 1 else None), "units": UNITS, "rows": rows}
+        peaks = peak_source([v.metrics for v in self.items.values()])
+        return {"conventions": conventions(log[0] if len(log) == 1 else None, peaks), "units": UNITS, "rows": rows}
 
     def figure_numbers(self) -> dict[str, int]:
         """The paper's figure numbers when the rows are its SMC, ISMC and QISMC on one scenario."""

@@ -140,7 +140,7 @@ def plot_overlay(
 def plot_run(result, path: str | Path, title: str | None = None) -> Path:  # noqa: ANN001 - SimResult
     """Write e, u and s of one `SimResult` against time as PNG (``hgdctl simulate --plot``)."""
     name = result.name or "run"
-    head = title or f"{name}: {result.status}, dt = {result.dt:.3g} s, ts = {result.ts:g} s"
+    head = title or f"{name}: {result.status}, {result.integration.split(':')[0]}, ts = {result.ts:g} s"
     return plot_overlay({name: result}, path, ("e", "u", "s"), head)
 
 

@@ -26,7 +26,7 @@ from hgdctl.app.options import DEFAULT_EXPORT_TS
 from hgdctl.config.design import Design, to_toml
 from hgdctl.control.nominal import NominalDesign
 from hgdctl.core.errors import HgdctlError
-from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions
+from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions, peak_source
 
 # -- HTML -------------------------------------------------------------------------------
 _CSS = """
@@ -55,7 +55,7 @@ def metrics_html(rows: Mapping[str, Metrics]) -> str:
         + "</tr>"
         for name, m in rows.items()
     )
-    note = html.escape(conventions(log.pop() if len(log) == 1 else None))
+    note = html.escape(conventions(log.pop() if len(log) == 1 else None, peak_source(list(rows.values()))))
     return f'<p class="note">{note}</p><table><tr><th>design</th>{head}</tr>{body}</table>'
 
 
@@ -175,7 +175,7 @@ def report_html(design: Design, verify: bool = True, export: bool = True, export
         f'<p class="note">source {html.escape(design.source)}; design digest {design.digest()[:16]}; '
         f"written {datetime.datetime.now().astimezone():%Y-%m-%d %H:%M %Z}</p>",
         "<h2>Metrics</h2>",
-        f"<p>run status <b>{html.escape(ex.result.status)}</b>, RK4 step dt = {ex.result.dt:.3g} s, controller "
+        f"<p>run status <b>{html.escape(ex.result.status)}</b>, {html.escape(ex.result.integration)}, controller "
         f"period ts = {ex.result.ts:g} s, horizon {design.simulation.horizon:g} s</p>",
         metrics_html({design.name: m}),
         "<h2>Closed-loop run</h2>",

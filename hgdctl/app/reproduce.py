@@ -109,7 +109,7 @@ def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None
         scored[unc][kind] = metrics(r)
         echo(
             f"[{i}/{len(plan)}] {design.name} {'with' if unc else 'without'} uncertainty: {r.status} "
-            f"(dt = {r.dt:.2g} s, {time.perf_counter() - t0:.1f} s)"
+            f"({r.integration}; {time.perf_counter() - t0:.1f} s)"
         )
     log_period = plan[0][1].simulation.log_period
     det = {k: deterioration(scored[False][k], scored[True][k]) for k in KINDS}

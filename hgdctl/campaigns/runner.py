@@ -128,7 +128,8 @@ def run_sample(cl: Any, sample: Sample) -> dict[str, Any]:
     row.update(dict(zip(x0_columns(states), sample.x0, strict=True)))
     row.update(dict(zip(row_columns(states), sample.row_scale, strict=True)))
     row["status"] = result.status
-    row["rho_h"] = float(result.rho_h)
+    st = result.stats
+    row.update(accepted=st.accepted, rejected=st.rejected, min_step=float(st.min_step))
     if result.status == "ok":
         m = metrics(result)
         row.update({key: float(getattr(m, key)) for key in KEYS})

@@ -40,9 +40,13 @@ def row_columns(states: tuple[str, ...]) -> tuple[str, ...]:
     return tuple(f"row_scale_{i + 1}" for i in range(len(states)))
 
 
+#: The integrator's statistics of a run: accepted and rejected steps, the smallest accepted step (s).
+STEP_COLUMNS = ("accepted", "rejected", "min_step")
+
+
 def columns(states: tuple[str, ...]) -> tuple[str, ...]:
     """Every column of a run, in the order of ``runs.csv``, for a plant with these state names."""
-    return ("index", *DRAWN, *x0_columns(states), *row_columns(states), "status", "rho_h", *KEYS)
+    return ("index", *DRAWN, *x0_columns(states), *row_columns(states), "status", *STEP_COLUMNS, *KEYS)
 
 
 #: The columns of the four-state drive.
@@ -175,9 +179,29 @@ def summarize(rows: list[dict[str, Any]], setup: Campaign) -> dict[str, Any]:
         "fractions": {k: (v / n if n else math.nan) for k, v in counts.items()},
         "statistics": stats,
         "worst": worst,
-        "max_rho_h": max((r["rho_h"] for r in rows), default=math.nan),
+        "steps": _step_summary(rows),
         "quantiles": "empirical, inverted CDF (an actual run's value), over the runs that did not diverge",
-        "conventions": conventions(setup.log_period),
+        "conventions": conventions(setup.log_period, _peak_source(setup)),
+    }
+
+
+def _peak_source(setup: Campaign) -> str:
+    """``true`` when the campaign's runs use the adaptive method (true peaks), else ``log``."""
+    method = setup.data.get("simulation", {}).get("method", "adaptive")
+    return "true" if method == "adaptive" else "log"
+
+
+def _step_summary(rows: list[dict[str, Any]]) -> dict[str, float]:
+    """The integrator's work over the campaign: steps per run, rejected fraction, smallest step."""
+    acc = np.array([r["accepted"] for r in rows], dtype=float)
+    rej = np.array([r["rejected"] for r in rows], dtype=float)
+    frac = rej / np.maximum(acc + rej, 1.0)
+    return {
+        "accepted_p50": _quantile(acc, 50),
+        "accepted_max": float(acc.max()) if acc.size else math.nan,
+        "rejected_fraction_p50": _quantile(frac, 50),
+        "rejected_fraction_max": float(frac.max()) if frac.size else math.nan,
+        "min_step": float(min((r["min_step"] for r in rows), default=math.nan)),
     }
 
 
@@ -203,14 +227,19 @@ def summary_markdown(summary: dict[str, Any], seed: int) -> str:
     lim = s["limits"]
     lines += ["", "| outcome | runs | fraction |", "|---|---|---|"]
     labels = {
-        "diverged": "diverged (non-finite state)",
+        "diverged": "not ok (diverged, max-steps or step-underflow)",
         "max_abs_u": f"max|u| > {lim['max_abs_u']:g} V",
         "settling_time": f"settling time > {lim['max_settling_time']:g} s",
         "any": "any of the above",
     }
     for key, label in labels.items():
         lines.append(f"| {label} | {s['counts'][key]} | {s['fractions'][key]:.1%} |")
+    st = s["steps"]
     lines += [
+        "",
+        f"Integrator: {st['accepted_p50']:.0f} accepted steps per run (median; max {st['accepted_max']:.0f}), "
+        f"rejected fraction {st['rejected_fraction_p50']:.1%} (median; max {st['rejected_fraction_max']:.1%}), "
+        f"smallest step {st['min_step']:.3g} s.",
         "",
         "## Worst runs",
         "",

@@ -3,7 +3,8 @@
 This sits above both the exporter and the simulator. The C step runs in the simulator's
 own sampled-data driver (`ClosedLoop.run_external`, through the check adapter of
 `CompiledExport`): the same plant RK4, the same held input, the same disturbance, so any
-difference is the controller's. It is compared with the symbolic sampled-data run, and
+difference is the controller's. It is compared with the symbolic sampled-data run on the
+same RK4 driver (``run(method="rk4")``, whatever the design's ``simulation.method``), and
 the C step alone with the symbolic step at random states.
 """
 
@@ -185,7 +186,7 @@ def _metric_scale(key: str, loop: ClosedLoop) -> float:
 def check(loop: ClosedLoop, compiled: CompiledExport, scenario: str = "design") -> SilReport:
     """Check a compiled export of ``loop.controller`` in ``loop``: closed loop, random states, metrics."""
     real = compiled.exported.real
-    py = loop.run(warn=False)
+    py = loop.run(warn=False, method="rk4")  # the same RK4 driver as the C run: any difference is the controller's
     res_c, samples = run_c(loop, compiled)
     rel_u = _rel(res_c.u, py.u)
     rel_x = _rel(res_c.states, py.states)

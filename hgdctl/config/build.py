@@ -92,8 +92,9 @@ def simulate(design: Design, dt: float | None = None) -> SimResult:
     design : Design
         A validated design (`hgdctl.load_design`).
     dt : float, optional
-        RK4 step (s); default ``simulation.dt`` or, when that is 0, the step chosen
-        from the closed loop's largest Jacobian eigenvalue at x0.
+        A fixed RK4 step (s), which selects RK4; default the design's ``simulation.method``
+        (``adaptive``: the design's tolerances; ``rk4``: ``simulation.dt`` or, when that is 0,
+        the step chosen from the closed loop's largest Jacobian eigenvalue).
 
     Returns
     -------

@@ -14,6 +14,8 @@ from hgdctl.core.symbolic import SWITCHING
 from hgdctl.model.backlash import BACKLASH_MODELS
 from hgdctl.model.params import COEFFICIENT_SETS
 from hgdctl.model.stiffness import STIFFNESS_MODELS
+from hgdctl.sim.spec import METHODS
+from hgdctl.sim.tableaus import TABLEAUS
 
 #: ``controller.kind`` -> the law's class (the only string -> class mapping of the laws).
 LAWS: dict[str, type[Law]] = {cls.kind: cls for cls in (NoLaw, Smc, Ismc, Qismc)}
@@ -28,4 +30,6 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("controller", "switching"): tuple(SWITCHING),
     ("controller", "integration"): INTEGRATIONS,
     ("controller", "anti_windup"): ("applied", "none"),
+    ("simulation", "method"): METHODS,
+    ("simulation", "tableau"): tuple(TABLEAUS),
 }

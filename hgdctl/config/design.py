@@ -27,6 +27,7 @@ from hgdctl.config.choices import CHOICES
 from hgdctl.control.spec import ControllerSpec, NominalSpec
 from hgdctl.core.errors import DesignError
 from hgdctl.model.spec import DRIVE_DATA, PlantSpec
+from hgdctl.sim.integrators import RTOL_MIN
 from hgdctl.sim.spec import SimulationSpec
 
 __all__ = [
@@ -242,6 +243,23 @@ def validate(d: Design) -> None:
     _need(len(s.x0) == nx, src, "simulation.x0", f"expected {nx} entries [{states}]")
     _need(s.horizon > 0, src, "simulation.horizon", "must be > 0 (s)")
     _need(s.dt >= 0, src, "simulation.dt", "must be >= 0 (s); 0 chooses it")
+    _need(
+        s.dt == 0 or s.method == "rk4",
+        src,
+        "simulation.dt",
+        f"a fixed step (dt = {s.dt:g} s) is the RK4 step; set simulation.method = 'rk4' (or dt = 0 and bound the "
+        "adaptive steps with simulation.max_step)",
+    )
+    _need(0 < s.rtol < 1, src, "simulation.rtol", f"must be in (0, 1), got {s.rtol:g}; e.g. 3e-7")
+    _need(
+        s.rtol >= RTOL_MIN,
+        src,
+        "simulation.rtol",
+        f"{s.rtol:g} is below 100 machine epsilons; use rtol >= {RTOL_MIN:.1e}",
+    )
+    _need(s.atol >= 0, src, "simulation.atol", f"must be >= 0 (each state's unit), got {s.atol:g}; e.g. 1e-9")
+    _need(s.max_step > 0, src, "simulation.max_step", f"must be > 0 (s), got {s.max_step:g}; e.g. 1e-3")
+    _need(s.max_steps >= 1, src, "simulation.max_steps", f"must be >= 1, got {s.max_steps}; e.g. 1000000")
     _need(s.log_period > 0, src, "simulation.log_period", "must be > 0 (s)")
     _need(s.ts >= 0, src, "simulation.ts", "must be >= 0 (s); 0 is continuous time")
     _need(s.log_period <= s.horizon, src, "simulation.log_period", "must not exceed the horizon")

@@ -25,10 +25,13 @@ def region_of(design: Design) -> Region:
     result = simulate(design)
     if result.status != "ok":
         raise VerifyError(f"{src}: verify.radius: the simulated run {result.status}; set verify.radius > 0 explicitly")
-    R = float(np.max(np.linalg.norm(result.states, axis=0)))
+    if result.peaks is not None:  # the adaptive method's true peak of ||x|| over the run
+        R, how = result.peaks.max("x_norm"), "true peak over every accepted step and its dense output"
+    else:
+        R, how = float(np.max(np.linalg.norm(result.states, axis=0))), f"logged every {result.log_period:g} s"
     if not R > 0:
         raise VerifyError(f"{src}: verify.radius: the simulated run stays at x = 0; set verify.radius > 0")
-    return Region("radius", R, (), f"largest ||x|| of the simulated run (logged every {result.log_period:g} s)")
+    return Region("radius", R, (), f"largest ||x|| of the simulated run ({how})")
 
 
 def _validate(design: Design) -> None:

@@ -1,8 +1,14 @@
-"""Compiled fixed-step closed-loop simulation of a plant and a controller -> `SimResult`.
+"""Compiled closed-loop simulation of a plant and a controller -> `SimResult`.
 
 The closed loop is one CasADi SX expression: a plant (`hgdctl.model.base.PlantModel`)
-and a controller (`hgdctl.control.controller.Controller`), stepped by CasADi's explicit
-RK4 (`casadi.simpleRK`). The step is generated as C and iterated by the driver in
+and a controller (`hgdctl.control.controller.Controller`). `ClosedLoop.run` integrates it by
+``simulation.method``:
+
+- ``adaptive`` (default): an embedded Runge-Kutta pair with error control, dense output and
+  true peaks, in generated C (`hgdctl.sim.adaptive`, on `hgdctl.sim.integrators`);
+- ``rk4``: `ClosedLoop.run_rk4`, described here.
+
+RK4 steps with CasADi's explicit RK4 (`casadi.simpleRK`). The step is generated as C and iterated by the driver in
 ``templates/loop.c.in`` (one call per run, not a Python loop per step), compiled once per
 model structure and cached (`hgdctl.core.cbuild`); every numeric value (gains,
 uncertainty, friction, backlash) is a runtime parameter. Sizes come from the plant's
@@ -38,8 +44,11 @@ from hgdctl.core.cbuild import build_library, flatten, generate, work_sizes
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.templates import render
 from hgdctl.model.base import PlantModel
+from hgdctl.sim.adaptive import AdaptivePath, Settings
+from hgdctl.sim.integrators import IntegratorError
 from hgdctl.sim.result import SimResult
-from hgdctl.sim.spec import SimulationSpec
+from hgdctl.sim.rkresult import StepStats
+from hgdctl.sim.spec import METHODS, SimulationSpec
 from hgdctl.sim.steps import (
     AUTO_STABILITY_RATIO,
     AUTO_STEP_RATIO,
@@ -51,6 +60,7 @@ from hgdctl.sim.steps import (
     max_spectral_radius,
     nice_floor,
 )
+from hgdctl.sim.tableaus import TABLEAUS
 
 __all__ = [
     "AUTO_STABILITY_RATIO",
@@ -131,6 +141,7 @@ class ClosedLoop:
         self.n_plant = plant.params.sym.numel()
         self.n_ctrl = controller.params.sym.numel()
         self._lib: ctypes.CDLL | None = None
+        self._adaptive: AdaptivePath | None = None
         self._output = plant.output_function()
         self._build_symbolic()
 
@@ -287,7 +298,7 @@ class ClosedLoop:
             raise SimulationError(f"{self.source}: simulation.x0: must be finite, got {x0.tolist()}")
         return x0
 
-    def run(
+    def run_rk4(
         self,
         p: np.ndarray | None = None,
         x0: np.ndarray | None = None,
@@ -295,7 +306,7 @@ class ClosedLoop:
         disturbance: np.ndarray | None = None,
         warn: bool = True,
     ) -> SimResult:
-        """Simulate the closed loop and return the logged `SimResult`.
+        """Simulate the closed loop with fixed-step RK4 and return the logged `SimResult` (``run(method="rk4")``).
 
         Parameters
         ----------
@@ -417,3 +428,126 @@ class ClosedLoop:
         if code < 0:
             status = f"step returned {rc.value}"
         return self._result(W[:n], L[:n], h, status), samples, rc.value
+
+    # -- integrator dispatch --------------------------------------------------------------------
+    def run(
+        self,
+        p: np.ndarray | None = None,
+        x0: np.ndarray | None = None,
+        dt: float | None = None,
+        disturbance: np.ndarray | None = None,
+        warn: bool = True,
+        *,
+        method: str | None = None,
+        tableau: str | None = None,
+        rtol: float | None = None,
+        atol: float | None = None,
+        max_step: float | None = None,
+        max_steps: int | None = None,
+    ) -> SimResult:
+        """Simulate the closed loop and return the logged `SimResult`, with the integrator of ``simulation.method``.
+
+        Parameters
+        ----------
+        p : ndarray, optional
+            Parameter vector (default: the loop's, see `parameters_with`).
+        x0 : ndarray, optional
+            Initial state (default: ``simulation.x0``).
+        dt : float, optional
+            A fixed RK4 step (s): implies ``method="rk4"`` (see `run_rk4`).
+        disturbance : ndarray, optional
+            The plant's disturbance d per log interval, (n_log, nd) (for the drive Delta phi, rad);
+            default the plant's own seeded sequence.
+        warn : bool
+            RK4: check the step's stability along the run (`run_rk4`); unused by the adaptive method.
+        method : str, optional
+            ``adaptive`` or ``rk4``; default ``simulation.method`` (``rk4`` when ``dt`` is given).
+        tableau, rtol, atol, max_step, max_steps : optional
+            Adaptive settings (default the ``simulation`` table's; units there).
+        """
+        sim = self.simulation
+        method = method or ("rk4" if dt else sim.method)
+        if method not in METHODS:
+            raise SimulationError(
+                f"{self.source}: simulation.method: unknown {method!r}; use one of {', '.join(METHODS)}"
+            )
+        if method == "rk4":
+            return self._with_rk4_stats(self.run_rk4(p, x0, dt, disturbance, warn))
+        tableau = tableau or sim.tableau
+        if tableau not in TABLEAUS:
+            raise SimulationError(
+                f"{self.source}: simulation.tableau: unknown {tableau!r}; use one of {', '.join(sorted(TABLEAUS))}"
+            )
+        if dt:
+            raise SimulationError(
+                f"{self.source}: simulation.dt: a fixed step (dt = {dt:g} s) is the RK4 step; pass method='rk4' or "
+                "bound the adaptive steps with max_step"
+            )
+        settings = Settings(
+            tableau=tableau,
+            rtol=sim.rtol if rtol is None else rtol,
+            atol=sim.atol if atol is None else atol,
+            max_step=sim.max_step if max_step is None else max_step,
+            max_steps=sim.max_steps if max_steps is None else max_steps,
+        )
+        return self.run_adaptive(p, x0, disturbance, settings)
+
+    def run_adaptive(
+        self, p: np.ndarray | None, x0: np.ndarray | None, disturbance: np.ndarray | None, settings: Settings
+    ) -> SimResult:
+        """One run on the compiled adaptive engine (`hgdctl.sim.adaptive`); arguments as for `run`."""
+        sim = self.simulation
+        p = np.ascontiguousarray(self.parameters if p is None else p, dtype=float)
+        x0 = self._x0(x0)
+        n_log = self.log_count()
+        d = self._disturbance(disturbance, n_log)
+        path = self.adaptive_path()
+        try:
+            if sim.ts > 0:
+                result = path.run_sampled(x0, self.z0(x0, p), p, d, n_log, sim.log_period, sim.ts, settings)
+            else:
+                w0 = np.r_[x0, self.z0(x0, p), 0.0, 0.0]
+                result = path.run_continuous(w0, p, d, n_log, sim.log_period, settings)
+        except IntegratorError as exc:
+            key = str(exc).split(":", 1)[0]
+            where = "simulation." if key in ("rtol", "atol", "max_step", "max_steps") else ""
+            raise SimulationError(f"{self.source}: {where}{exc}") from None
+        return dataclasses.replace(result, name=self.name)
+
+    def adaptive_path(self) -> AdaptivePath:
+        """The adaptive engine of this loop (built once; its library is cached on disk by content)."""
+        if self._adaptive is None:
+            sampled = self.simulation.ts > 0
+            self._adaptive = AdaptivePath(
+                self.plant, self.controller, self.rhs, self.plant_rhs, sampled, DIVERGENCE_BOUND
+            )
+        return self._adaptive
+
+    def log_count(self) -> int:
+        """Log intervals of a run: horizon / log_period, which must be a whole number."""
+        sim = self.simulation
+        n_log = round(sim.horizon / sim.log_period)
+        if abs(n_log * sim.log_period - sim.horizon) > 1e-9 * sim.horizon:
+            raise SimulationError(
+                f"{self.source}: simulation.horizon: {sim.horizon:g} s is not a multiple of "
+                f"simulation.log_period = {sim.log_period:g} s"
+            )
+        return n_log
+
+    def _with_rk4_stats(self, result: SimResult) -> SimResult:
+        """An RK4 result with its fixed steps counted as `StepStats`."""
+        steps = round(float(result.time[-1]) / result.dt) if result.dt > 0 else 0
+        samples = round(float(result.time[-1]) / result.ts) + 1 if result.ts > 0 else 0
+        stats = StepStats(
+            accepted=steps,
+            rejected=0,
+            rhs_evaluations=4 * steps,
+            output_evaluations=result.time.size,
+            min_step=result.dt,
+            max_step=result.dt,
+            stiff_steps=0,
+            restarts=max(samples - 1, 0),
+            controller_evaluations=samples,
+            t_end=float(result.time[-1]),
+        )
+        return dataclasses.replace(result, method="rk4", stats=stats)

@@ -205,8 +205,8 @@ class _Engine:
             self._lib = build_library(render_source(fns, name, sizes, self._driver, extra), name)
         return self._lib
 
-    def _entry_point(self):
-        f = getattr(self.library(), f"{self._entry}_{self.method}")
+    def _entry_point(self, method: str | None = None):
+        f = getattr(self.library(), f"{self._entry}_{check_method(method).name if method else self.method}")
         f.restype = ctypes.c_int
         return f
 
@@ -279,6 +279,7 @@ class AdaptiveLoop(_Engine):
         max_steps: int = DEFAULT_MAX_STEPS,
         first_step: float | None = None,
         fixed_step: float | None = None,
+        method: str | None = None,
     ) -> AdaptiveResult:
         """Integrate from t = 0 to n_log log_period in one C call.
 
@@ -306,6 +307,8 @@ class AdaptiveLoop(_Engine):
             First step (s); default Hairer's estimate.
         fixed_step : float, optional
             Every step this long (s), no error control (for order tests and fixed-step comparisons).
+        method : str, optional
+            The pair for this run (default the loop's; every pair is in the one compiled library).
         """
         w0 = _vector("w0", w0, self.nw)
         _check_timing(n_log, log_period)
@@ -322,7 +325,7 @@ class AdaptiveLoop(_Engine):
         Y = np.full((n_log + 1, self.ny), np.nan)
         pk = np.zeros(4 * self.ny + 1)
         st = np.zeros(len(STAT_SLOTS))
-        f = self._entry_point()
+        f = self._entry_point(method)
         code = f(
             *(_ptr(w0), _ptr(p), ctypes.c_long(nd), _ptr(dist), ctypes.c_long(n_log), ctypes.c_double(log_period)),
             *(_ptr(settings), _ptr(atol_v), ctypes.c_long(max_steps), ctypes.c_int(self.peak_points)),
@@ -336,7 +339,7 @@ class AdaptiveLoop(_Engine):
             peaks=peaks_from(pk[: 4 * self.ny], self.output_names, self.peak_points),
             stats=stats,
             status=STATUS[code],
-            method=self.method,
+            method=check_method(method).name if method else self.method,
             rtol=float(rtol),
             atol=atol_v,
             n_logged=int(st[STAT_SLOTS.index("logged")]),
@@ -434,6 +437,7 @@ class SampledLoop(_Engine):
         max_steps: int = DEFAULT_MAX_STEPS,
         first_step: float | None = None,
         fixed_step: float | None = None,
+        method: str | None = None,
     ) -> SampledResult:
         """Run the sampled-data loop from t = 0 to n_log log_period in one C call.
 
@@ -451,7 +455,7 @@ class SampledLoop(_Engine):
             Log intervals and period (s); log_period must be a whole number of controller periods.
         ts : float
             Controller period (s).
-        rtol, atol, max_step, max_steps, first_step, fixed_step
+        rtol, atol, max_step, max_steps, first_step, fixed_step, method
             As for `AdaptiveLoop.run`; max_step applies inside a sample period.
         """
         x0 = _vector("x0", x0, self.nx)
@@ -480,7 +484,7 @@ class SampledLoop(_Engine):
         C = np.full((n_log + 1, self.nco), np.nan)
         pk, cpk = np.zeros(4 * self.ny + 1), np.zeros(4 * self.nco + 1)
         st = np.zeros(len(STAT_SLOTS))
-        f = self._entry_point()
+        f = self._entry_point(method)
         code = f(
             *(_ptr(x0), _ptr(z0), _ptr(p), ctypes.c_long(nd), _ptr(pc), _ptr(dist)),
             *(ctypes.c_long(n_log), ctypes.c_long(m), ctypes.c_double(log_period / m)),
@@ -494,7 +498,7 @@ class SampledLoop(_Engine):
             peaks=peaks_from(pk[: 4 * self.ny], self.output_names, self.peak_points),
             stats=stats_from(st),
             status=STATUS[code],
-            method=self.method,
+            method=check_method(method).name if method else self.method,
             rtol=float(rtol),
             atol=atol_v,
             n_logged=int(st[STAT_SLOTS.index("logged")]),

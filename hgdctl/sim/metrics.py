@@ -7,8 +7,12 @@ these metrics are written for e -> 0:
 - maximum overshoot: the largest excursion of e past zero, opposite in sign to e(0)
   (rad; 0 when e never crosses);
 - settling ("stable") time: the last time |e| leaves the band 2 % * |e(0)| (s);
-- sum u^2, sum e^2, max |u|: over the logged samples at the logging period;
-- int u^2 dt, int e^2 dt: integrated alongside the state (independent of logging);
+- sum u^2, sum e^2: over the logged samples at the logging period (the paper's definition);
+- int u^2 dt, int e^2 dt: integrated alongside the state (quadrature states, independent of logging);
+- max |u|, max |u_cmd|, the overshoot: the **true peaks** of a run of the adaptive method, over
+  every accepted step and the dense output between (for a sampled-data controller u over every
+  sample), independent of the logging period; for an RK4 run (no true peaks) over the logged
+  samples, and `Metrics.peaks` says which;
 - max |u| is the voltage applied (after the amplifier's clamp), max |u_cmd| the law's command
   before it, and the saturated fraction the share of logged samples at which they differ;
 - deterioration (Table 4): (uncertain - nominal) / nominal in %.
@@ -16,7 +20,7 @@ these metrics are written for e -> 0:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -65,13 +69,22 @@ LABELS = {
 }
 
 
-def conventions(log_period: float | None = None) -> str:
-    """Return the metric conventions as one line, for table headers."""
+#: `Metrics.peaks`: extrema from the integrator's true peaks, or from the logged samples.
+PEAK_SOURCES = ("true", "log")
+
+
+def conventions(log_period: float | None = None, peaks: str = "true") -> str:
+    """Return the metric conventions as one line, for table headers (``peaks``: "true" or "log", `PEAK_SOURCES`)."""
     logging = f" at log period {log_period:g} s" if log_period else ""
+    extrema = (
+        "overshoot and max = true peaks over the run (every accepted step and its dense output)"
+        if peaks == "true"
+        else f"overshoot and max over the logged samples{logging}"
+    )
     return (
         f"ss err = mean|e| over the last {STEADY_FRACTION:.0%} of the horizon; overshoot = largest excursion of e "
         f"past 0 opposite to e(0); stable time = last exit from |e| <= {SETTLING_BAND:.0%}·|e(0)|; "
-        f"Σ and max over logged samples{logging}; ∫ from quadrature states; max|u| = applied voltage, "
+        f"Σ over logged samples{logging}; {extrema}; ∫ from quadrature states; max|u| = applied voltage, "
         "max|u_cmd| = the law's command before the amplifier's clamp, saturated = share of samples clamped"
     )
 
@@ -91,17 +104,19 @@ class Metrics:
     sum_e2: float
     """Sum of e^2 over the logged samples (rad^2)."""
     max_abs_u: float
-    """Largest |u| over the logged samples (V)."""
+    """Largest |u| (V): the true peak over the run, or over the logged samples (`peaks`)."""
     int_u2: float
     """Integral of u^2 dt (V^2 s)."""
     int_e2: float
     """Integral of e^2 dt (rad^2 s)."""
     max_abs_u_cmd: float = 0.0
-    """Largest |u_cmd| of the law's command before the amplifier's clamp, over the logged samples (V)."""
+    """Largest |u_cmd| of the law's command before the amplifier's clamp (V), true peak or logged (`peaks`)."""
     saturated_fraction: float = 0.0
     """Share of the logged samples at which the amplifier clamped the command (0 to 1)."""
     log_period: float = 0.0
     """Logging period behind the sums (s)."""
+    peaks: str = "log"
+    """Where the overshoot, max|u| and max|u_cmd| come from: ``true`` peaks of the run, or the ``log``."""
 
     def as_dict(self) -> dict[str, float]:
         """Return the metrics as a mapping (the JSON keys)."""
@@ -163,8 +178,8 @@ def regulation_metrics(
 
 
 def metrics(result) -> Metrics:  # noqa: ANN001 - SimResult, imported lazily to keep this module standalone
-    """Return the regulation `Metrics` of a `SimResult`."""
-    return regulation_metrics(
+    """Return the regulation `Metrics` of a `SimResult`: extrema from its true peaks when it has them."""
+    m = regulation_metrics(
         result.time,
         result.e,
         result.u,
@@ -172,6 +187,25 @@ def metrics(result) -> Metrics:  # noqa: ANN001 - SimResult, imported lazily to 
         int_e2=result.int_e2,
         log_period=result.log_period,
         u_cmd=result.u_cmd,
+    )
+    peaks = getattr(result, "peaks", None)
+    return m if peaks is None else with_true_peaks(m, peaks, float(result.e[0]))
+
+
+def with_true_peaks(m: Metrics, peaks, e0: float) -> Metrics:  # noqa: ANN001 - hgdctl.sim.rkresult.Peaks
+    """Replace the extremum metrics of ``m`` by the run's true peaks (outputs ``e``, ``u``, ``u_cmd``)."""
+    if e0 < 0:
+        past = peaks.max("e")
+    elif e0 > 0:
+        past = -peaks.min("e")
+    else:
+        past = peaks.max_abs("e")
+    return replace(
+        m,
+        max_overshoot=float(max(0.0, past)),
+        max_abs_u=peaks.max_abs("u"),
+        max_abs_u_cmd=peaks.max_abs("u_cmd"),
+        peaks="true",
     )
 
 
@@ -184,11 +218,16 @@ def deterioration(nominal: Metrics, uncertain: Metrics) -> dict[str, float]:
     return out
 
 
+def peak_source(rows: list[Metrics]) -> str:
+    """``true`` when every row's extrema are true peaks, else ``log`` (the conventions of a mixed table)."""
+    return "true" if rows and all(m.peaks == "true" for m in rows) else "log"
+
+
 def format_table(rows: dict[str, Metrics], keys: tuple[str, ...] = KEYS, log_period: float | None = None) -> str:
     """Return a Markdown table of metrics, conventions in the header line."""
     head = "| design | " + " | ".join(f"{LABELS[k]} ({UNITS[k]})" for k in keys) + " |"
     sep = "|---|" + "---|" * len(keys)
-    lines = [f"_{conventions(log_period)}_", "", head, sep]
+    lines = [f"_{conventions(log_period, peak_source(list(rows.values())))}_", "", head, sep]
     for name, m in rows.items():
         lines.append(f"| {name} | " + " | ".join(f"{getattr(m, k):.4g}" for k in keys) + " |")
     return "\n".join(lines)

@@ -6,10 +6,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hgdctl.sim.rkresult import Peaks, StepStats
+
 
 @dataclass(frozen=True)
 class SimResult:
     """A logged closed-loop run. Samples are taken every ``log_period``.
+
+    With the adaptive method the log comes from the dense output (steps are never shortened
+    for it), `peaks` holds the true extrema over every accepted step and its dense output, and
+    `stats` what the integrator did; with RK4 `peaks` is None (the metrics read extrema off
+    the log) and `stats` counts the fixed steps.
 
     Attributes
     ----------
@@ -32,19 +39,33 @@ class SimResult:
     int_u2, int_e2 : float
         Integrals of u^2 (V^2 s) and e^2 (rad^2 s) over the run (quadrature states).
     dt : float
-        Integration step (s).
+        RK4 step (s); 0 for the adaptive method (its steps are in `stats`).
     ts : float
         Controller period (s), 0 for continuous time.
     log_period : float
         Logging period (s).
     status : str
-        ``ok``, or ``diverged``: a non-finite state (the logs stop there) or |state| beyond
-        the simulator's divergence bound.
+        ``ok``; ``diverged``: a non-finite state (the logs stop there) or |state| beyond
+        the simulator's divergence bound; adaptive only: ``max-steps`` (``simulation.max_steps``
+        attempted steps reached) or ``step-underflow`` (the step fell to rounding level). The
+        logs of a run that is not ``ok`` stop where it stopped.
     rho_h : float
-        Largest |lambda| dt of the closed-loop Jacobian over the checked states (RK4 is
-        stable below 2.785); 0 when not checked.
+        RK4: largest |lambda| dt of the closed-loop Jacobian over the checked states (RK4 is
+        stable below 2.785); 0 when not checked, and for the adaptive method.
     u_max : float
         The amplifier's voltage limit (V), 0 without one (for plots).
+    method : str
+        ``adaptive`` or ``rk4``.
+    tableau : str
+        The adaptive pair (``tsit5``, ``dopri5``, ``bs3``); empty for RK4.
+    rtol, atol : float
+        The adaptive method's tolerances; 0 for RK4.
+    stats : StepStats or None
+        Accepted and rejected steps, smallest and largest step (s), right-hand-side
+        evaluations, stability-limited steps (`StepStats`); for RK4 the fixed steps.
+    peaks : Peaks or None
+        True extrema of u, s, u0, u1, u_cmd, e and x_norm = ||x|| over the run (adaptive; for a
+        sampled-data controller u, s, u0, u1, u_cmd over every sample); None for RK4.
     """
 
     time: np.ndarray
@@ -66,6 +87,12 @@ class SimResult:
     meta: dict = field(default_factory=dict)
     u_cmd: np.ndarray | None = None
     u_max: float = 0.0
+    method: str = "rk4"
+    tableau: str = ""
+    rtol: float = 0.0
+    atol: float = 0.0
+    stats: StepStats | None = None
+    peaks: Peaks | None = None
 
     def __post_init__(self) -> None:
         if self.u_cmd is None:
@@ -106,6 +133,20 @@ class SimResult:
             rho_h=rho_h,
             name=name,
         )
+
+    @property
+    def integration(self) -> str:
+        """One line saying how the run was integrated, e.g. for a table caption."""
+        if self.method != "adaptive":
+            return f"RK4, dt = {self.dt:.3g} s"
+        st = self.stats
+        text = f"adaptive {self.tableau}, rtol {self.rtol:g}, atol {self.atol:g}"
+        if st is not None:
+            text += (
+                f": {st.accepted} steps, {st.rejected} rejected ({st.rejected_fraction:.1%}), smallest "
+                f"{st.min_step:.3g} s, {st.rhs_evaluations} rhs evaluations"
+            )
+        return text
 
     @property
     def outputs(self) -> np.ndarray:

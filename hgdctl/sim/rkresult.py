@@ -44,7 +44,9 @@ class StepStats:
     output_evaluations: int
     """Output evaluations (log instants and peak points)."""
     min_step: float
-    """Smallest accepted step (s), not counting steps shortened to land on a restart or the end."""
+    """Smallest accepted step (s) after the ramp-up from Hairer's initial estimate (the first steps, each
+    growing by 2 to 10 times, until the error estimate first keeps the growth below 2 or a step is
+    rejected); the smallest of all when the run never leaves the ramp."""
     max_step: float
     """Largest accepted step (s)."""
     stiff_steps: int

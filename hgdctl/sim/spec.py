@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+#: ``simulation.method``: the integrators of `hgdctl.sim.closedloop.ClosedLoop.run`.
+METHODS = ("adaptive", "rk4")
+
 
 @dataclass(frozen=True)
 class SimulationSpec:
@@ -13,8 +16,24 @@ class SimulationSpec:
     """Initial state [q_m, dq_m, q_l, dq_l] (rad, rad/s)."""
     horizon: float = 0.2
     """Simulated time (s)."""
+    method: str = "adaptive"
+    """Integrator: ``adaptive`` (an embedded Runge-Kutta pair with error control: `tableau`, `rtol`,
+    `atol`, `max_step`; true peaks) or ``rk4`` (fixed-step RK4 at `dt` with its step policy; peaks
+    from the log)."""
     dt: float = 0.0
-    """RK4 step (s); 0 chooses it from the closed loop's largest Jacobian eigenvalue."""
+    """RK4 step (s), method ``rk4`` only; 0 chooses it from the closed loop's largest Jacobian eigenvalue."""
+    tableau: str = "tsit5"
+    """Adaptive pair: ``tsit5`` (Tsitouras 5(4)), ``dopri5`` (Dormand-Prince 5(4)) or ``bs3``
+    (Bogacki-Shampine 3(2))."""
+    rtol: float = 3e-7
+    """Adaptive: relative tolerance of the local error estimate (1), 0 < rtol < 1."""
+    atol: float = 1e-9
+    """Adaptive: absolute tolerance, in each loop state's own unit (rad, rad/s, the surface
+    integral's, V^2 s, rad^2 s), >= 0."""
+    max_step: float = 1e-3
+    """Adaptive: largest step (s), > 0 (a sampled-data loop's steps also end at every sample)."""
+    max_steps: int = 1_000_000
+    """Adaptive: attempted steps (accepted + rejected) allowed per run; beyond, status ``max-steps``."""
     log_period: float = 1e-4
     """Logging period of the samples behind the sums in the metrics (s)."""
     ts: float = 0.0
