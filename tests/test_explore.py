@@ -38,8 +38,9 @@ SAME_RTOL = 1e-12
 EIG_RTOL = 1e-6
 #: RK4 at dt = 1e-6 on the linear loop (|lambda| dt <= 5e-3) against expm, relative to max|e|.
 LINEAR_RTOL = 1e-6
-#: A re-simulation of the paper scenario (0.2 s, dt = 1e-6) after the first call (s).
-SPEED_LIMIT = 1.0
+#: A re-simulation of the paper scenario (0.2 s, adaptive method at the default tolerances) after the
+#: first call (s): measured 30-45 ms on 2 cores (README, Simulation); the limit leaves room for a busy machine.
+SPEED_LIMIT = 0.25
 #: Short horizon for tests that only need the loop to run (s).
 SHORT = 0.02
 #: The screenshot must not be one flat colour: minimum variance of the grey levels (0..1 scale).
@@ -64,6 +65,7 @@ def _linear(horizon: float = 0.2):
             "controller.kind": "none",
             "simulation.horizon": horizon,
             "simulation.ts": 0.0,  # continuous-time u0, as expm assumes
+            "simulation.method": "rk4",
             "simulation.dt": 1e-6,
         }
     )
@@ -86,8 +88,8 @@ def _assert_same_run(a, b) -> None:
     ids=["mu", "place", "lqr+gains", "structural-smc"],
 )
 def test_variant_equals_a_freshly_built_design(nominal, controller) -> None:
-    # Parameter plumbing only: the continuous QISMC loop with an LQR u0 is too stiff for any
-    # practical RK4 step (hgdctl warns about it), which does not matter for this comparison.
+    # Parameter plumbing only: the continuous QISMC loop with an LQR u0 is a relay across x2 = 0 (it
+    # does not resolve at any practical step), which does not matter for this comparison.
     ex = Explorer(_paper(horizon=SHORT), warn=False)
     got = ex.evaluate(nominal, controller)
     # A closed loop built from the variant's own design, at the explorer's step.
@@ -104,7 +106,7 @@ def test_resimulation_is_fast_after_the_first_call() -> None:
     got = ex.evaluate(mu_variant(7.0))
     wall = time.perf_counter() - t0
     assert got.result.time[-1] == pytest.approx(0.2)
-    assert got.result.dt == ex.dt == pytest.approx(5e-8, rel=1e-12)  # the base design's automatic step
+    assert got.result.method == "adaptive" and ex.dt is None and got.result.status == "ok"
     print(f"re-simulation of the paper scenario: {wall * 1e3:.1f} ms (evaluate reports {got.elapsed * 1e3:.1f} ms)")
     assert wall < SPEED_LIMIT
 
@@ -227,7 +229,7 @@ def test_layer_panel_gains_match_fresh_designs() -> None:
     for kind, item in comp.items.items():
         fresh = simulate(
             base.replace({"controller.kind": kind, **{f"controller.{k}": v for k, v in panel.gains().items()}}),
-            dt=item.result.dt,  # the explorer runs every kind at the base design's step
+            dt=item.result.dt or None,  # the explorer runs every kind as the base design does
         )
         assert item.design.controller.epsilon == 0.25
         assert item.metrics.sum_e2 == pytest.approx(fresh.e @ fresh.e, rel=SAME_RTOL)

@@ -69,9 +69,14 @@ def connect(path: Path) -> sqlite3.Connection:
     return db
 
 
+#: Column types besides REAL (index and status have their own).
+_TYPES = {"accepted": "INTEGER", "rejected": "INTEGER"}
+
+
 def create(db: sqlite3.Connection, identity: dict[str, str], names: tuple[str, ...] = COLUMNS) -> None:
     cols = ", ".join(
-        f'"{c}" ' + ("INTEGER PRIMARY KEY" if c == "index" else "TEXT" if c == "status" else "REAL") for c in names
+        f'"{c}" ' + ("INTEGER PRIMARY KEY" if c == "index" else "TEXT" if c == "status" else _TYPES.get(c, "REAL"))
+        for c in names
     )
     db.execute("BEGIN")
     db.execute("CREATE TABLE campaign (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
