@@ -1,11 +1,11 @@
 """``hgdctl bench``: speed measured as ratios against baselines run in the same process.
 
-``bench sim`` times the paper's QISMC closed loop (0.2 s at dt = 1e-6 by default:
-200 000 RK4 steps) three ways: hgdctl's compiled run, `control.input_output_response`
-(RK45 at rtol 1e-8, the same CasADi right-hand side) and a plain hand-written C loop of
-the same RK4 and model (``templates/handwritten_loop.c.in``). ``bench export`` times the
-exported step against a hand-written C QISMC law (``templates/bench_export.c.in``);
-``bench montecarlo`` the campaign throughput against the hand-written loop on the same cores.
+``bench sim`` times the paper's QISMC closed loop (0.2 s) at default accuracy (the adaptive
+method) against: the same method and model written by hand in C (``templates/handwritten_loop.c.in``),
+fixed RK4 at the largest step whose metrics are as accurate, and `control.input_output_response`
+(RK45 at rtol 1e-8, the same CasADi right-hand side). ``bench export`` times the exported step
+against a hand-written C QISMC law (``templates/bench_export.c.in``); ``bench montecarlo`` the
+campaign throughput at default accuracy against the hand-written loop on the same cores.
 The hand-written baselines live here, with the benchmarks, and nowhere else.
 """
 
@@ -26,15 +26,16 @@ from hgdctl.core.cbuild import build_library
 from hgdctl.core.templates import template
 
 _DBL = ctypes.POINTER(ctypes.c_double)
-#: Trajectories are compared at this time (s), before chaotic divergence sets in.
-CHECK_TIME = 1e-3
 
 
 def handwritten_library() -> ctypes.CDLL:
-    """Return the compiled hand-written C closed loop (``hw_run(w0, prm, n, h, out)``)."""
+    """Return the compiled hand-written C closed loop (``hw_run(w0, prm, n, h, out)``, RK4, and
+    ``hw_run_adaptive(w0, prm, t_end, rtol, atol, hmax, max_steps, out, stats)``, Tsitouras 5(4))."""
     lib = build_library(template("hgdctl.app", "handwritten_loop.c.in").template, "hgdhand")
     lib.hw_run.restype = ctypes.c_int
     lib.hw_run.argtypes = [_DBL, _DBL, ctypes.c_long, ctypes.c_double, _DBL]
+    lib.hw_run_adaptive.restype = ctypes.c_int
+    lib.hw_run_adaptive.argtypes = [_DBL, _DBL, *(ctypes.c_double,) * 4, ctypes.c_long, _DBL, _DBL]
     return lib
 
 
@@ -64,44 +65,100 @@ def _best(fn, repeat: int) -> float:
     return min(times)
 
 
+#: Metrics compared between integrators that both log them the same way (RK4 has no true peaks).
+LOGGED_KEYS = ("steady_state_error", "sum_u2", "sum_e2", "int_u2", "int_e2")
+#: RK4 steps tried for "the step that gives the same answer" (s), largest first.
+RK4_STEPS = (1e-6, 5e-7, 2e-7, 1e-7, 8e-8, 7e-8, 6e-8, 5e-8, 2e-8, 1e-8)
+
+
+def _metric_error(a: Any, b: Any, keys: tuple[str, ...]) -> float:
+    """Largest relative difference of the metrics ``keys`` of a against b."""
+    worst = 0.0
+    for k in keys:
+        va, vb = getattr(a, k), getattr(b, k)
+        if va != vb:
+            worst = max(worst, abs(va - vb) / max(abs(vb), 1e-300))
+    return worst
+
+
+def hand_adaptive(
+    lib: ctypes.CDLL, w0: np.ndarray, prm: np.ndarray, horizon: float, sim: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """One run of the hand-written adaptive loop at the design's tolerances: final state, [accepted, rejected, rhs]."""
+    out, st = np.zeros(7), np.zeros(3)
+    code = lib.hw_run_adaptive(
+        w0.ctypes.data_as(_DBL),
+        prm.ctypes.data_as(_DBL),
+        horizon,
+        sim.rtol,
+        sim.atol,
+        sim.max_step,
+        sim.max_steps,
+        out.ctypes.data_as(_DBL),
+        st.ctypes.data_as(_DBL),
+    )
+    if code != 0:
+        raise RuntimeError(f"hand-written adaptive loop returned {code}")
+    return out, st
+
+
 def bench_sim(args: argparse.Namespace) -> int:
-    """Handle ``hgdctl bench sim``."""
+    """Handle ``hgdctl bench sim``: the default (adaptive) run against its baselines, as ratios."""
     import control
 
     from hgdctl.app.reproduce import paper_design
     from hgdctl.config.build import closed_loop
+    from hgdctl.sim.metrics import KEYS, metrics
 
-    horizon, dt = args.horizon, args.dt
-    design = paper_design("qismc").replace([f"simulation.horizon={horizon!r}", f"simulation.dt={dt!r}"])
+    horizon = args.horizon
+    design = paper_design("qismc").replace([f"simulation.horizon={horizon!r}"])
+    sim = design.simulation
     cl = closed_loop(design)
-    x0 = np.array(design.simulation.x0)
+    x0 = np.array(sim.x0)
     t = time.perf_counter()
-    cl.run(warn=False)
+    cl.run()
     print(f"first call (generate + compile or load from cache): {time.perf_counter() - t:.3f} s")
-    ours = _best(lambda: cl.run(warn=False), args.repeat)
-    r = cl.run(warn=False)
+    ours = _best(cl.run, args.repeat)
+    r = cl.run()
+    ref = metrics(cl.run(rtol=1e-11, atol=1e-13))
+    m = metrics(r)
+    st = r.stats
+    assert st is not None
+    err_all, err_logged = _metric_error(m, ref, KEYS), _metric_error(m, ref, LOGGED_KEYS)
+    print(
+        f"paper QISMC, {horizon:g} s, continuous controller; default accuracy: {r.integration}; stability-limited "
+        f"steps {st.stiff_fraction:.1%}"
+    )
+    print(f"  accuracy vs the same method at rtol 1e-11: every metric within {err_all:.1e} (true peaks included)")
+    print(f"hgdctl default run           : {ours * 1e3:9.2f} ms")
+
+    # The same algorithm written by hand (no log, no dense output, no peaks).
     hw = handwritten_library()
     prm = handwritten_parameters(cl)
     w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
-    n = round(horizon / dt)
-    out = np.zeros(7)
-    hand = _best(
-        lambda: hw.hw_run(w0.ctypes.data_as(_DBL), prm.ctypes.data_as(_DBL), n, dt, out.ctypes.data_as(_DBL)),
-        args.repeat,
-    )
-    # The QISMC loop is chaotic after about 1 ms (README, Simulation): compare the trajectories before that.
-    k_cmp = int(np.searchsorted(r.time, CHECK_TIME))
-    hw.hw_run(
-        w0.ctypes.data_as(_DBL), prm.ctypes.data_as(_DBL), round(r.time[k_cmp] / dt), dt, out.ctypes.data_as(_DBL)
-    )
-    scale = np.maximum(np.abs(r.states).max(axis=1), 1e-300)
-    diff = np.max(np.abs(out[:4] - r.states[:, k_cmp]) / scale)
-    print(f"hgdctl compiled run       : {ours * 1e3:8.2f} ms  ({n} RK4 steps, dt = {dt:g} s)")
+    hand = _best(lambda: hand_adaptive(hw, w0, prm, horizon, sim), args.repeat)
+    out, hst = hand_adaptive(hw, w0, prm, horizon, sim)
+    hrej = hst[1] / (hst[0] + hst[1])
     print(
-        f"hand-written C RK4 loop   : {hand * 1e3:8.2f} ms  (same model; state difference at t = "
-        f"{r.time[k_cmp]:g} s: {diff:.1e})"
+        f"hand-written C, same method : {hand * 1e3:9.2f} ms  ({int(hst[0])} steps, {hrej:.1%} rejected; "
+        f"int e^2 dt differs by {abs(out[6] - r.int_e2) / r.int_e2:.1e})"
     )
-    print(f"ratio hgdctl / hand C     : {ours / hand:8.2f}   (target <= 2)")
+    print(f"  ratio hgdctl / hand-written C          : {ours / hand:9.2f}  (hgdctl also logs, peaks and scores)")
+
+    # Fixed RK4 at the largest step that gives the same answer (the logged metrics as accurate as the default's).
+    steps = (args.rk4_dt,) if args.rk4_dt else RK4_STEPS
+    chosen = None
+    for h in steps:
+        rk = metrics(cl.run(dt=h, warn=False))
+        err = _metric_error(rk, ref, LOGGED_KEYS)
+        print(f"  RK4 at dt = {h:g} s: logged metrics within {err:.1e} of the reference (default: {err_logged:.1e})")
+        if err <= max(err_logged, 1e-12) or h == steps[-1]:
+            chosen = h
+            break
+    assert chosen is not None
+    rk4 = _best(lambda: cl.run(dt=chosen, warn=False), max(1, args.repeat // 3))
+    print(f"fixed RK4 at dt = {chosen:g} s     : {rk4 * 1e3:9.2f} ms  ({round(horizon / chosen)} steps)")
+    print(f"  speed-up over RK4 at the same answer   : {rk4 / ours:9.1f}x  (target >= 50)")
     if args.skip_baseline:
         return 0
     p = np.r_[cl.parameters, 0.0]
@@ -110,21 +167,20 @@ def bench_sim(args: argparse.Namespace) -> int:
     def upd(_t, w, _u, _params):
         return np.array(rhs(w, p)).ravel()
 
-    sys = control.nlsys(upd, None, states=7, inputs=0, outputs=7, name="qismc_loop")
-    t_eval = r.time
+    model = control.nlsys(upd, None, states=7, inputs=0, outputs=7, name="qismc_loop")
     print(f"control.input_output_response (RK45, rtol {args.rtol:g}) on the same right-hand side ...", flush=True)
     t = time.perf_counter()
     resp = control.input_output_response(
-        sys, t_eval, 0, w0, solve_ivp_method="RK45", solve_ivp_kwargs={"rtol": args.rtol, "atol": 1e-10}
+        model, r.time, 0, w0, solve_ivp_method="RK45", solve_ivp_kwargs={"rtol": args.rtol, "atol": 1e-10}
     )
     base = time.perf_counter() - t
-    xb = np.asarray(resp.states)[:4, k_cmp]
-    err = np.max(np.abs(xb - r.states[:, k_cmp]) / scale)
+    ie = float(np.asarray(resp.states)[6, -1])
     print(
-        f"input_output_response     : {base * 1e3:8.1f} ms  (state difference to hgdctl at t = "
-        f"{r.time[k_cmp]:g} s: {err:.1e})"
+        f"input_output_response       : {base * 1e3:9.1f} ms  (int e^2 dt within "
+        f"{abs(ie - ref.int_e2) / ref.int_e2:.1e} of the reference; hgdctl's within "
+        f"{abs(m.int_e2 - ref.int_e2) / ref.int_e2:.1e})"
     )
-    print(f"speed-up over it          : {base / ours:8.0f}x  (target >= 300)")
+    print(f"  speed-up over it                       : {base / ours:9.0f}x  (target >= 1000)")
     return 0
 
 
@@ -211,8 +267,8 @@ def bench_export_figures(design: Any, ts: float = 1e-5, calls: int = 1_000_000) 
 
 
 def bench_montecarlo(args: argparse.Namespace) -> int:
-    """Simulations per second of the paper's QISMC campaign (0.2 s, dt = 1e-6) on W cores, against a
-    hand-written C RK4 loop of the same model on the same cores, and the per-run cost through Dask."""
+    """Simulations per second of the paper's QISMC campaign at default accuracy (adaptive) on W cores, against
+    the same method written by hand in C on the same cores, and the per-run cost through Dask."""
     from concurrent.futures import ThreadPoolExecutor
 
     from hgdctl.app.reproduce import paper_design
@@ -222,29 +278,40 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
 
     if args.n <= 0 or args.workers <= 0:
         raise CampaignError("--n and --workers must be positive integers")
-    design = paper_design("qismc").replace([f"simulation.horizon={args.horizon!r}", f"simulation.dt={args.dt!r}"])
+    over = [f"simulation.horizon={args.horizon!r}"]
+    if args.dt:
+        over += ['simulation.method="rk4"', f"simulation.dt={args.dt!r}"]
+    design = paper_design("qismc").replace(over)
+    sim = design.simulation
     setup = campaign_of(design)
     cl = loop_of(setup)
-    cl.run(warn=False)  # generate + compile, or load from the cache
+    r = cl.run(warn=False)  # generate + compile, or load from the cache
     samples = [draw(setup, 0, i) for i in range(args.n)]
-    n_steps = round(args.horizon / args.dt)
-    print(
-        f"{design.name}: {args.n} runs of {args.horizon:g} s at dt = {args.dt:g} s ({n_steps} RK4 steps each), "
-        f"{args.workers} workers"
-    )
+    print(f"{design.name}: {args.n} runs of {args.horizon:g} s, {r.integration.split(':')[0]}, {args.workers} workers")
 
-    # Hand-written C: the same drawn plants, one ctypes call per run (the GIL is released), W threads.
+    # Hand-written C: the same drawn plants and method, one ctypes call per run (the GIL is released), W threads.
     hw = handwritten_library()
     base = handwritten_parameters(cl)
     friction = float(np.ravel(cl.plant.params.value("friction_scale"))[0])
+    rejected: list[float] = []
 
     def hand(s: Sample) -> None:
         prm = base.copy()
         prm[:4] = (s.uncertainty_scale, s.uncertainty_b_scale, friction * s.friction_scale, s.backlash_width)
         x0 = np.array(s.x0)
         w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
-        out = np.zeros(7)
-        hw.hw_run(w0.ctypes.data_as(_DBL), prm.ctypes.data_as(_DBL), n_steps, args.dt, out.ctypes.data_as(_DBL))
+        if args.dt:
+            out = np.zeros(7)
+            hw.hw_run(
+                w0.ctypes.data_as(_DBL),
+                prm.ctypes.data_as(_DBL),
+                round(args.horizon / args.dt),
+                args.dt,
+                out.ctypes.data_as(_DBL),
+            )
+        else:
+            _, st = hand_adaptive(hw, w0, prm, args.horizon, sim)
+            rejected.append(st[1] / (st[0] + st[1]))
 
     hand(samples[0])
     t = time.perf_counter()
@@ -266,9 +333,14 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
         t_export = time.perf_counter() - t
         local_rows = read_runs(out)
     rate_hand, rate_ours = args.n / t_hand, args.n / t_ours
-    print(f"hand-written C RK4 loop  : {rate_hand:7.2f} simulations/s  ({t_hand:.2f} s; final state only)")
-    print(f"hgdctl montecarlo, local : {rate_ours:7.2f} simulations/s  ({t_ours:.2f} s; logs, metrics, SQLite)")
-    print(f"throughput ratio         : {rate_ours / rate_hand:7.1%}  (target >= 75 %)")
+    frac = [r["rejected"] / max(r["accepted"] + r["rejected"], 1) for r in local_rows]
+    note = f"; rejected steps: median {np.median(rejected):.1%}" if rejected else ""
+    print(f"hand-written C, same method: {rate_hand:7.2f} simulations/s  ({t_hand:.2f} s; final state only{note})")
+    print(
+        f"hgdctl montecarlo, local   : {rate_ours:7.2f} simulations/s  ({t_ours:.2f} s; logs, true peaks, metrics, "
+        f"SQLite; rejected steps: median {np.median(frac):.1%}, max {np.max(frac):.1%})"
+    )
+    print(f"throughput ratio           : {rate_ours / rate_hand:7.1%}  (target >= 75 %)")
     print(f"exports (csv, json, md, png) once per campaign: {t_export:.2f} s")
     if args.no_dask:
         return 0
@@ -347,14 +419,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     bsub.required = True
     b = bsub.add_parser(
         "sim",
-        help="compiled closed loop vs input_output_response and hand-written C",
+        help="default (adaptive) run vs the same method by hand, fixed RK4 and input_output_response",
         description=(
-            "Time the paper's QISMC closed loop: hgdctl's compiled run, control.input_output_response (RK45) on "
-            "the same right-hand side, and a hand-written C RK4 loop of the same model; print the ratios."
+            "Time the paper's QISMC closed loop at default accuracy (the adaptive method) against the same method "
+            "written by hand in C, fixed RK4 at the step that gives the same answer, and "
+            "control.input_output_response (RK45) on the same right-hand side; print the ratios."
         ),
     )
     b.add_argument("--horizon", type=float, default=0.2, help="simulated time (s), default %(default)s")
-    b.add_argument("--dt", type=float, default=1e-6, help="RK4 step (s), default %(default)s")
+    b.add_argument(
+        "--rk4-dt",
+        type=float,
+        default=None,
+        help="RK4 step of the fixed-step baseline (default: the largest step "
+        "of 1e-6, 5e-7, 2e-7, 1e-7, 8e-8 ... 1e-8 s whose logged metrics are as accurate as the default run's)",
+    )
     b.add_argument("--rtol", type=float, default=1e-8, help="RK45 relative tolerance of the baseline")
     b.add_argument("--repeat", type=int, default=5, help="timing repeats (best is kept)")
     b.add_argument("--skip-baseline", action="store_true", help="skip the slow input_output_response run")
@@ -377,14 +456,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         "montecarlo",
         help="Monte Carlo throughput: local pool vs hand-written C on the same cores, and through Dask",
         description=(
-            "Simulations per second of the paper's QISMC campaign on W cores, against a hand-written C RK4 loop "
-            "of the same model on the same cores, and the per-run cost through Dask."
+            "Simulations per second of the paper's QISMC campaign at default accuracy on W cores, against the same "
+            "method written by hand in C on the same cores, and the per-run cost through Dask."
         ),
     )
     b.add_argument("--n", type=int, default=32, help="runs per measurement (default %(default)s)")
     b.add_argument("--workers", type=int, default=2, help="processes / threads on each side (default %(default)s)")
     b.add_argument("--horizon", type=float, default=0.2, help="simulated time (s), default %(default)s")
-    b.add_argument("--dt", type=float, default=1e-6, help="RK4 step (s), default %(default)s")
+    b.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        help="run both sides with fixed RK4 at this step (default: the adaptive method)",
+    )
     b.add_argument("--scheduler", default=None, help="Dask scheduler (default: a LocalCluster of --workers processes)")
     b.add_argument("--no-dask", action="store_true", help="skip the Dask measurement")
     b.set_defaults(handler=bench_montecarlo)
