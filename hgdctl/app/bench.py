@@ -159,6 +159,13 @@ def bench_sim(args: argparse.Namespace) -> int:
     rk4 = _best(lambda: cl.run(dt=chosen, warn=False), max(1, args.repeat // 3))
     print(f"fixed RK4 at dt = {chosen:g} s     : {rk4 * 1e3:9.2f} ms  ({round(horizon / chosen)} steps)")
     print(f"  speed-up over RK4 at the same answer   : {rk4 / ours:9.1f}x  (target >= 50)")
+    policy = cl.run(method="rk4", warn=False).dt  # the RK4 step policy's own choice (simulation.dt = 0)
+    if policy != chosen:
+        t_policy = _best(lambda: cl.run(dt=policy, warn=False), max(1, args.repeat // 3))
+        print(
+            f"fixed RK4 at its automatic step {policy:g} s: {t_policy * 1e3:9.2f} ms; speed-up over it "
+            f"{t_policy / ours:.1f}x"
+        )
     if args.skip_baseline:
         return 0
     p = np.r_[cl.parameters, 0.0]

@@ -17,7 +17,7 @@ import numpy as np
 from hgdctl.config.build import simulate
 from hgdctl.config.design import Design, load_design
 from hgdctl.core.output import atomic_write, json_text
-from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, metrics
+from hgdctl.sim.metrics import KEYS, LABELS, UNITS, Metrics, conventions, deterioration, metrics, peak_source
 from hgdctl.sim.result import SimResult
 
 KINDS = ("qismc", "ismc", "smc")
@@ -74,7 +74,8 @@ def _table(title: str, rows: dict[str, Metrics], paper: dict[str, tuple], log_pe
         + " | ".join(f"{LABELS[k]} ({UNITS[k]})" for k in TABLE_KEYS)
         + " | ∫u²dt (V² s) | ∫e²dt (rad² s) |"
     )
-    lines = [f"### {title}", "", f"_{conventions(log_period)}_", "", head, "|---|" + "---|" * (len(TABLE_KEYS) + 2)]
+    note = conventions(log_period, peak_source(list(rows.values())))
+    lines = [f"### {title}", "", f"_{note}_", "", head, "|---|" + "---|" * (len(TABLE_KEYS) + 2)]
     for kind in KINDS:
         m = rows[kind]
         vals = [_fmt(getattr(m, k)) for k in TABLE_KEYS]
@@ -131,7 +132,7 @@ def reproduce(out: Path, designs: Path | None = None, echo: Callable[[str], None
     )
     echo(md)
     data = {
-        "conventions": conventions(log_period),
+        "conventions": conventions(log_period, peak_source([*scored[False].values(), *scored[True].values()])),
         "table2": {k: m.as_dict() for k, m in scored[False].items()},
         "table3": {k: m.as_dict() for k, m in scored[True].items()},
         "table4": det,
