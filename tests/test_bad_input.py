@@ -198,8 +198,13 @@ CASES = [
     ),
     Case(
         "set-horizon-cost",
-        ("simulate", *D, "--set", "simulation.horizon=1e6"),
+        ("simulate", *D, "--set", "simulation.method=rk4", "--set", "simulation.horizon=1e6"),
         ("--set: simulation.max_steps: the run needs 1e+11 RK4 steps", "raise simulation.max_steps"),
+    ),
+    Case(
+        "set-horizon-cost-adaptive",
+        ("simulate", *D, "--set", "simulation.horizon=1e6"),
+        ("--set: simulation.log_period: the run's logs would take", "GiB bound"),
     ),
     Case(
         "set-log-memory",
@@ -217,7 +222,7 @@ CASES = [
     ),
     Case(
         "set-max-steps",
-        ("simulate", *D, "--set", "simulation.max_steps=100"),
+        ("simulate", *D, "--set", "simulation.method=rk4", "--set", "simulation.max_steps=100"),
         ("--set: simulation.max_steps: the run needs 200 RK4 steps", "beyond simulation.max_steps = 100"),
     ),
     Case(
@@ -299,13 +304,17 @@ CASES = [
         ("montecarlo", *D, "--n", "2", "--out", "mc", "--scheduler", DOWN, "--timeout", "0"),
         ("--timeout: must be a positive number of seconds",),
     ),
-    Case("bench-sim-dt0", ("bench", "sim", "--dt", "0"), ("--dt: must be a positive, finite number (s), got 0.0",)),
-    Case("bench-sim-dtnan", ("bench", "sim", "--dt", "nan"), ("--dt: must be a positive, finite number",)),
+    Case(
+        "bench-sim-dt0",
+        ("bench", "sim", "--rk4-dt", "0"),
+        ("--rk4-dt: must be a positive, finite number (s), got 0.0",),
+    ),
+    Case("bench-sim-dtnan", ("bench", "sim", "--rk4-dt", "nan"), ("--rk4-dt: must be a positive, finite number",)),
     Case("bench-sim-horizon", ("bench", "sim", "--horizon", "-1"), ("--horizon: must be a positive",)),
     Case(
         "bench-sim-dt-horizon",
-        ("bench", "sim", "--horizon", "1e-6", "--dt", "1e-3"),
-        ("--dt: 0.001 s exceeds --horizon",),
+        ("bench", "sim", "--horizon", "1e-6", "--rk4-dt", "1e-3"),
+        ("--rk4-dt: 0.001 s exceeds --horizon",),
     ),
     Case("bench-sim-repeat", ("bench", "sim", "--repeat", "0"), ("--repeat: must be a positive integer",)),
     Case("bench-mc-n", ("bench", "montecarlo", "--n", "0"), ("--n: must be a positive integer",)),

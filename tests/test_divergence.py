@@ -32,8 +32,12 @@ EARLY_FAILURE_SECONDS = 5.0
 SHORT = {"simulation.horizon": 0.002}
 
 
+#: These tests are about the fixed-step RK4 method's step policy and budget.
+RK4 = {"simulation.method": "rk4"}
+
+
 def _smc(**over: object):
-    return paper_design("smc").replace({**SHORT, **over})
+    return paper_design("smc").replace({**SHORT, **RK4, **over})
 
 
 def test_x0_beyond_the_bound_is_a_diverged_result_at_t0() -> None:
@@ -47,7 +51,7 @@ def test_x0_beyond_the_bound_is_a_diverged_result_at_t0() -> None:
 
 
 def test_a_run_that_is_not_finite_within_the_first_log_interval_is_a_result() -> None:
-    d = paper_design("qismc").replace({**SHORT, "controller.lambda0": 1e12, "simulation.dt": 1e-6})
+    d = paper_design("qismc").replace({**SHORT, **RK4, "controller.lambda0": 1e12, "simulation.dt": 1e-6})
     closed_loop(d).run(warn=False)  # compile outside the timing
     t0 = time.perf_counter()
     r = closed_loop(d).run(warn=False)
@@ -111,7 +115,7 @@ def test_log_memory_is_bounded() -> None:
 
 def test_the_automatic_step_floor_applies_at_x0() -> None:
     """lambda0 = 1e12 asks for a 2e-13 s step at x0; the floor keeps 1e-8 s, and the run ends quickly."""
-    d = paper_design("qismc").replace({**SHORT, "controller.lambda0": 1e12})
+    d = paper_design("qismc").replace({**SHORT, **RK4, "controller.lambda0": 1e12})
     cl = closed_loop(d)
     assert cl.auto_step(np.array(d.simulation.x0)) == MIN_AUTO_STEP
     cl.run(warn=False)  # compile
@@ -123,7 +127,7 @@ def test_the_automatic_step_floor_applies_at_x0() -> None:
 
 def test_a_sampled_loop_steps_its_plant_at_the_plant_stiffness() -> None:
     """smc_eta = 1e12 makes the controller stiff, not the plant: with u held, one 1e-5 s RK4 step per sample."""
-    d = paper_design("smc").replace({**SHORT, "controller.smc_eta": 1e12, "simulation.ts": 1e-5})
+    d = paper_design("smc").replace({**SHORT, **RK4, "controller.smc_eta": 1e12, "simulation.ts": 1e-5})
     cl = closed_loop(d)
     x0 = np.array(d.simulation.x0)
     assert cl.auto_step(x0) == pytest.approx(1e-5)

@@ -61,6 +61,7 @@ def _linear(horizon: float = 0.2):
             "controller.kind": "none",
             "simulation.horizon": horizon,
             "simulation.ts": 0.0,  # continuous-time u0, as expm assumes
+            "simulation.method": "rk4",
             "simulation.dt": 1e-6,
         }
     )
@@ -83,8 +84,8 @@ def _assert_same_run(a, b) -> None:
     ids=["mu", "place", "lqr+gains", "structural-smc"],
 )
 def test_variant_equals_a_freshly_built_design(nominal, controller) -> None:
-    # Parameter plumbing only: the continuous QISMC loop with an LQR u0 is too stiff for any
-    # practical RK4 step (hgdctl warns about it), which does not matter for this comparison.
+    # Parameter plumbing only: the continuous QISMC loop with an LQR u0 is a relay across x2 = 0 (it
+    # does not resolve at any practical step), which does not matter for this comparison.
     ex = Explorer(_paper(horizon=SHORT), warn=False)
     got = ex.evaluate(nominal, controller)
     # A closed loop built from the variant's own design, at the explorer's step.
@@ -98,11 +99,11 @@ def test_resimulation_reuses_the_compiled_loop() -> None:
     """A u0 variant changes parameters only: the same compiled library runs it (speed: `hgdctl bench`)."""
     ex = Explorer(_paper())
     ex.evaluate(mu_variant(5.0))
-    lib = ex.loop.library()
+    path = ex.loop.adaptive_path()
     got = ex.evaluate(mu_variant(7.0))
-    assert ex.loop.library() is lib
+    assert ex.loop.adaptive_path() is path
     assert got.result.time[-1] == pytest.approx(0.2)
-    assert got.result.dt == ex.dt == pytest.approx(5e-8, rel=1e-12)  # the base design's automatic step
+    assert got.result.method == "adaptive" and ex.dt is None and got.result.status == "ok"
 
 
 def test_place_gives_the_requested_poles_sorted() -> None:
@@ -223,7 +224,7 @@ def test_layer_panel_gains_match_fresh_designs() -> None:
     for kind, item in comp.items.items():
         fresh = simulate(
             base.replace({"controller.kind": kind, **{f"controller.{k}": v for k, v in panel.gains().items()}}),
-            dt=item.result.dt,  # the explorer runs every kind at the base design's step
+            dt=item.result.dt or None,  # the explorer runs every kind as the base design does
         )
         assert item.design.controller.epsilon == 0.25
         assert item.metrics.sum_e2 == pytest.approx(fresh.e @ fresh.e, rel=SAME_RTOL)

@@ -15,7 +15,9 @@ from hgdctl.core.plotstyle import DPI
 from hgdctl.sim.metrics import KEYS
 
 #: The zoomed run is the table run logged finer: the same states at the common instants.
-ZOOM_RTOL = 1e-12
+#: The zoom re-runs the first 20 ms with the same method: the adaptive steps are the same but for the last, which
+#: lands on 20 ms; the dense output between them agrees to rounding of the interpolant.
+ZOOM_RTOL = 1e-9
 #: Python reprs and flattened keys that must not reach a reader.
 REPRS = ("Region(", "Bound(", "Condition(", "{'", "files.header", "result_c", "min_gain", "metrics_c.")
 

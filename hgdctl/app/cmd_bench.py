@@ -43,11 +43,12 @@ def bench_cli(args: argparse.Namespace) -> int:
 
 def _sim(args: argparse.Namespace) -> int:
     positive("--horizon", args.horizon, "s", "0.2")
-    positive("--dt", args.dt, "s", "1e-6")
+    if args.rk4_dt is not None:
+        positive("--rk4-dt", args.rk4_dt, "s", "8e-8")
+        if args.rk4_dt > args.horizon:
+            raise HgdctlError(f"--rk4-dt: {args.rk4_dt:g} s exceeds --horizon {args.horizon:g} s; use a smaller step")
     positive("--rtol", args.rtol, "relative")
     count("--repeat", args.repeat)
-    if args.dt > args.horizon:
-        raise HgdctlError(f"--dt: {args.dt:g} s exceeds --horizon {args.horizon:g} s; use a smaller step")
     from hgdctl.app.bench import bench_sim
 
     return bench_sim(args)
@@ -66,9 +67,10 @@ def _montecarlo(args: argparse.Namespace) -> int:
     count("--n", args.n)
     count("--workers", args.workers)
     positive("--horizon", args.horizon, "s", "0.2")
-    positive("--dt", args.dt, "s", "1e-6")
-    if args.dt > args.horizon:
-        raise HgdctlError(f"--dt: {args.dt:g} s exceeds --horizon {args.horizon:g} s; use a smaller step")
+    if args.dt is not None:
+        positive("--dt", args.dt, "s", "1e-6")
+        if args.dt > args.horizon:
+            raise HgdctlError(f"--dt: {args.dt:g} s exceeds --horizon {args.horizon:g} s; use a smaller step")
     from hgdctl.app.bench import bench_montecarlo
 
     return bench_montecarlo(args)
@@ -85,14 +87,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     bsub.required = True
     b = bsub.add_parser(
         "sim",
-        help="compiled closed loop vs input_output_response and hand-written C",
+        help="default (adaptive) run vs the same method by hand, fixed RK4 and input_output_response",
         description=(
-            "Time the paper's QISMC closed loop: hgdctl's compiled run, control.input_output_response (RK45) on "
-            "the same right-hand side, and a hand-written C RK4 loop of the same model; print the ratios."
+            "Time the paper's QISMC closed loop at default accuracy (the adaptive method) against the same method "
+            "written by hand in C, fixed RK4 at the step that gives the same answer, and "
+            "control.input_output_response (RK45) on the same right-hand side; print the ratios."
         ),
     )
     b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
-    b.add_argument("--dt", type=float, default=1e-6, metavar="SECONDS", help="RK4 step (default %(default)s)")
+    b.add_argument(
+        "--rk4-dt",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="RK4 step of the fixed-step baseline (default: the largest step of 1e-6, 5e-7, 2e-7, 1e-7, 8e-8 ... "
+        "1e-8 s whose logged metrics are as accurate as the default run's)",
+    )
     b.add_argument("--rtol", type=float, default=1e-8, help="RK45 relative tolerance of the baseline (default 1e-8)")
     b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
     b.add_argument("--skip-baseline", action="store_true", help="skip the slow input_output_response run")
@@ -126,7 +136,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--workers", type=int, default=2, metavar="W", help="processes / threads on each side (default %(default)s)"
     )
     b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
-    b.add_argument("--dt", type=float, default=1e-6, metavar="SECONDS", help="RK4 step (default %(default)s)")
+    b.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="run both sides with fixed RK4 at this step (default: the adaptive method at default accuracy)",
+    )
     b.add_argument(
         "--scheduler",
         default=None,

@@ -23,7 +23,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", metavar="FILE", help="write the metrics (and their conventions) as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write e, u and s against time as PNG")
     p.add_argument(
-        "--dt", type=float, metavar="SECONDS", help="RK4 step, overrides simulation.dt (0 chooses it automatically)"
+        "--dt",
+        type=float,
+        metavar="SECONDS",
+        help="a fixed RK4 step: runs simulation.method = rk4 at this step (0 chooses it automatically)",
     )
     p.set_defaults(handler=run)
 
@@ -35,11 +38,15 @@ def payload(design, result, m) -> dict:  # noqa: ANN001 - Design, SimResult, Met
     out = {k: getattr(m, k) for k in KEYS}
     out.update(
         log_period=m.log_period,
-        conventions=conventions(m.log_period),
+        conventions=conventions(m.log_period, m.peaks),
         status=result.status,
         design=design.name,
         dt=result.dt,
+        method=result.method,
+        integration=result.integration,
     )
+    if result.stats is not None:
+        out.update(accepted=result.stats.accepted, rejected=result.stats.rejected, min_step=result.stats.min_step)
     if result.failure_state is not None:
         out.update(failure_time=result.failure_time, failure_state=[float(v) for v in result.failure_state])
     return out
@@ -59,10 +66,10 @@ def run(args: argparse.Namespace) -> int:
             declare(path, option)  # checked now, written only if the whole command succeeds
     design = load_design(args.design, args.overrides)
     if args.dt is not None:
-        design = design.replace({"simulation.dt": args.dt}, source="--dt")
+        design = design.replace({"simulation.dt": args.dt, "simulation.method": "rk4"}, source="--dt")
     result = simulate(design)
     m = metrics(result)
-    status = f"{design.name}: {result.status}, dt = {result.dt:.3g} s, ts = {result.ts:g} s"
+    status = f"{design.name}: {result.status}, {result.integration}, ts = {result.ts:g} s"
     if m.saturated_fraction > 0.5:
         status += (
             f"; saturated {m.saturated_fraction:.0%} of the horizon (the amplifier limit, not the law, shapes the "

@@ -30,6 +30,7 @@ from hgdctl.core.errors import DesignError
 from hgdctl.core.names import name_problem
 from hgdctl.core.output import protect
 from hgdctl.model.spec import DRIVE_DATA, PlantSpec
+from hgdctl.sim.integrators import RTOL_MIN
 from hgdctl.sim.spec import SimulationSpec
 
 __all__ = [
@@ -308,6 +309,24 @@ def validate(d: Design) -> None:
         f"{s.dt:g} s is coarser than {what} = {coarsest:g} s; use a step <= {coarsest:g} s (or 0 to choose it)",
         ("simulation.log_period", "simulation.ts"),
     )
+    _need(
+        s.dt == 0 or s.method == "rk4",
+        d,
+        "simulation.dt",
+        f"a fixed step (dt = {s.dt:g} s) is the RK4 step; set simulation.method = 'rk4' (or dt = 0 and bound the "
+        "adaptive steps with simulation.max_step)",
+        ("simulation.method",),
+    )
+    _need(0 < s.rtol < 1, d, "simulation.rtol", f"must be in (0, 1), got {s.rtol:g}; e.g. 3e-7")
+    _need(
+        s.rtol >= RTOL_MIN,
+        d,
+        "simulation.rtol",
+        f"{s.rtol:g} is below 100 machine epsilons; use rtol >= {RTOL_MIN:.1e}",
+    )
+    _need(s.atol >= 0, d, "simulation.atol", f"must be >= 0 (each state's unit), got {s.atol:g}; e.g. 1e-9")
+    _need(s.max_step > 0, d, "simulation.max_step", f"must be > 0 (s), got {s.max_step:g}; e.g. 1e-3")
+    _need(s.max_attempts >= 1, d, "simulation.max_attempts", f"must be >= 1, got {s.max_attempts}; e.g. 1000000")
     if s.ts > 0:
         _need(
             _is_multiple(s.log_period, s.ts),
