@@ -45,3 +45,19 @@ for eps in (1.0, 0.1):
     display(HTML(panel.table.value))
 display(Image(plotting.png_bytes(panel.comparison.figure(("s", "u")))))
 display(HTML(panel.verdicts.value))
+
+# %% [markdown]
+# ## A weighted surface s = 1/2 x'P x - z
+# The paper's surface weights all states alike, so s is in effect 1/2 x2^2 and b(x) falls to sigma
+# at every motor-speed reversal. With P from the Lyapunov equation of the nominal closed loop
+# (`controller.surface_weight = "lyapunov"`) the stiff mode at x'B = 0 disappears and s stays
+# small; the regulation is about the same (README, "A weighted quadratic surface").
+
+# %%
+from hgdctl.app.explore import Comparison  # noqa: E402
+
+weights = Comparison(
+    explorer.evaluate(controller={"surface_weight": w}, label=f"QISMC, P = {w}") for w in ("identity", "lyapunov")
+)
+display(Markdown(weights.table()))
+display(Image(plotting.png_bytes(weights.figure(("e", "s")))))

@@ -87,3 +87,36 @@ def test_bad_weight_is_one_line_exit_2(override: str, message: str, capsys) -> N
     )
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and message in err, err
+
+
+def test_weighted_conditions_on_the_hand_two_state_case() -> None:
+    """(36) gains ||P||, (31) reads P g; the rest is P-free: against the identity check and a dense grid."""
+    from hgdctl.analysis.verify import Bound, Gains, Model, check
+
+    A, g, K = np.array([[0.0, 1.0], [-2.0, -3.0]]), np.array([0.0, 1.0]), np.array([3.0, 4.0])
+    model = Model(A=A, g=g, dA=0.1 * A, dg=0.05 * g, K=K, xi0=Bound(0.5, "given"))
+    k = Gains(1.0, 0.05, 0.01, 5.0, 0.0, 5.0, 100.0, 1.0, 1.0)
+    P, R = np.diag([2.0, 3.0]), 2.0
+    plain = {c.id: c for c in check(model, k, R)[1]}
+    weighted = {c.id: c for c in check(model, k, R, P)[1]}
+    assert weighted["36"].quantities["eta1_min"] == pytest.approx(3.0 * plain["36"].quantities["eta1_min"], rel=1e-12)
+    for cid in ("A1", "A2", "A3", "33", "34", "35"):
+        assert weighted[cid].margin == plain[cid].margin
+    # Gamma = (b - t) / (b + 0.05 t), t = x'P g in [-3 r, 3 r], b = sigma + zeta0 r + zeta1 r^2 + |t|.
+    grid = [
+        (sp + abs(t) - t) / (sp + abs(t) + 0.05 * t)
+        for r in np.linspace(0, R, 401)
+        for sp in [1.0 + 0.05 * r + 0.01 * r * r]
+        for t in np.linspace(-3 * r, 3 * r, 61)
+    ]
+    assert weighted["31"].quantities["gamma_min"] == pytest.approx(min(grid), rel=1e-9)
+    assert weighted["31"].quantities["gamma_max"] == pytest.approx(max(grid), rel=1e-9)
+
+
+def test_verify_runs_on_a_weighted_design() -> None:
+    from hgdctl.config.verifying import verify
+
+    rep = verify(_weighted("verify.radius=100.0"))
+    P = np.array(build(_weighted()).law.P).reshape(4, 4)
+    c36 = {c.id: c for c in rep.conditions}["36"]
+    assert f"||P|| = {np.linalg.norm(P, 2):.6g}" in c36.text

@@ -213,11 +213,18 @@ def _gamma_extremes(g: np.ndarray, dg: np.ndarray, k: Gains, R: float) -> tuple[
     return lo[0], lo[1], hi[0], hi[1]
 
 
-def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]]:
+def check(model: Model, gains: Gains, R: float, P: np.ndarray | None = None) -> tuple[Bounds, list[Condition]]:
     """Return the bounds and every condition of the paper over ||x|| <= R, in closed form.
 
-    Pure numbers: usable for any nominal (A, g) with bounded mismatched uncertainty.
+    Pure numbers: usable for any nominal (A, g) with bounded mismatched uncertainty. With a surface
+    weight P (s = 1/2 x'P x - z), ds/dt = x'P (Delta f + Delta g u0) + (b + x'P Delta g) u1 with
+    b = sigma + zeta0 ||x|| + zeta1 ||x||^2 + |x'P g|: the uncertainty bracket of (36) gains the factor
+    ||P||_2 (|x'P v| <= ||P|| ||x|| ||v||), and Gamma of (31) reads x'P g, x'P Delta g in place of
+    x'g, x'Delta g; (33)-(35) and Assumptions 1-3 do not involve P (README, Gain verification).
     """
+    pn = 1.0 if P is None else float(np.linalg.norm(P, 2))
+    g_s = model.g if P is None else P @ model.g
+    dg_s = model.dg if P is None else P @ model.dg
     b = bounds_of(model)
     k = gains
     xi0, xi1, beta0, beta1 = b.xi0.value, b.xi1.value, b.beta0.value, b.beta1.value
@@ -325,7 +332,7 @@ def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]
     bracket = np.polynomial.Polynomial(
         [xi0 + k.zeta0 * beta0, xi1 + k.zeta0 * beta1 + k.zeta1 * beta0, k.zeta1 * beta1]
     )
-    rhs = np.polynomial.Polynomial([c / k.sigma for c in quad]) * bracket
+    rhs = np.polynomial.Polynomial([c / k.sigma for c in quad]) * bracket * pn
     need36, r36 = _poly_max(list(rhs.coef), R)
     out.append(
         Condition(
@@ -335,17 +342,19 @@ def check(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]
             {"norm_x": r36},
             {"eta1": need36},
             "exact: maximum of a polynomial in ||x|| over [0, R] at its critical points, with the bounds above",
-            f"eta1 >= (sigma delta)^-1 [xi0 + zeta0 beta0 + (xi1 + zeta0 beta1 + zeta1 beta0) ||x|| + zeta1 beta1 "
-            f"||x||^2]: eta1 = {k.eta1:g}, needs {need36:.6g} at ||x|| = {r36:.6g}",
+            "eta1 >= (sigma delta)^-1 [xi0 + zeta0 beta0 + (xi1 + zeta0 beta1 + zeta1 beta0) ||x|| + zeta1 beta1 "
+            "||x||^2]"
+            + (f" ||P|| (||P|| = {pn:.6g})" if P is not None else "")
+            + f": eta1 = {k.eta1:g}, needs {need36:.6g} at ||x|| = {r36:.6g}",
             {"eta1": k.eta1, "eta1_min": need36},
         )
     )
 
     # (31): 0 < Gamma <= 1 with Gamma = (b - x'g) / (b + x'Delta g), (26).
-    gmin, rmin, gmax, rmax = _gamma_extremes(model.g, model.dg, k, R)
+    gmin, rmin, gmax, rmax = _gamma_extremes(g_s, dg_s, k, R)
     m31 = min(gmin, 1.0 - gmax)
     at = rmax if 1.0 - gmax <= gmin else rmin
-    xw = (-at * model.g / np.linalg.norm(model.g)).tolist() if 1.0 - gmax <= gmin else None
+    xw = (-at * g_s / np.linalg.norm(g_s)).tolist() if 1.0 - gmax <= gmin else None
     out.append(
         Condition(
             "31",
@@ -456,11 +465,6 @@ def verify_loop(
     law = controller.law
     if not isinstance(law, Qismc):
         raise VerifyError(f"{source}: controller.kind: verify checks the QISMC conditions only, got {law.kind!r}")
-    if law.weighted:
-        raise VerifyError(
-            f"{source}: controller.surface_weight: the conditions are derived for the paper's P = I only; "
-            "verify the identity-weighted design (--set controller.surface_weight=identity)"
-        )
     if law.zeta0 < 0 or law.zeta1 < 0:
         raise VerifyError(f"{source}: controller.zeta0, zeta1: must be >= 0 so that b(x) >= sigma > 0, (19)")
     try:
@@ -529,7 +533,8 @@ def _verify(
     model = Model(A=A, g=g.ravel(), dA=dA, dg=dg.ravel(), K=K.ravel(), xi0=Bound(xi0_value, xi0_method))
     if not math.isfinite(model.xi0.value):
         raise VerifyError(f"{source}: verify: xi0 is not finite over ||x|| <= {region.radius:g}; reduce the region")
-    bounds, conds = check(model, gains, region.radius)
+    P = np.array(ctrl.law.P).reshape(n, n) if getattr(ctrl.law, "weighted", False) else None
+    bounds, conds = check(model, gains, region.radius, P)
     if cond_u is not None:
         conds.append(cond_u)
     for b in asdict(bounds).values():
@@ -591,6 +596,10 @@ def _confirm(
         )
     )
     xc = ctrl.x
+    law = ctrl.law
+    if getattr(law, "weighted", False):  # Gamma of the weighted surface reads P g, P Delta g
+        Pm = np.array(law.P).reshape(plant.n, plant.n)
+        g, dg = Pm @ g, Pm @ dg
     gam = ca.Function("gamma", [xc, ctrl.params.sym], [(b - ca.dot(xc, g)) / (b + ca.dot(xc, dg))])
     worst = next(c for c in conds if c.id == "31").worst_case.get("x")
     pts = xs if worst is None else np.column_stack([xs, worst])

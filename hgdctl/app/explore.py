@@ -172,9 +172,13 @@ class Explorer:
         """The compiled loop of the variant's structure: the law's class and its structural fields."""
         law = make_law(design)
         base = self.loop.controller.law
-        if type(law) is type(base) and all(getattr(law, k) == getattr(base, k) for k in law.structural):
+        same_weight = getattr(law, "weighted", False) == getattr(base, "weighted", False)
+        if type(law) is type(base) and same_weight and all(getattr(law, k) == getattr(base, k) for k in law.structural):
             return self.loop
-        structure = {"controller.kind": design.controller.kind}
+        structure = {
+            "controller.kind": design.controller.kind,
+            "controller.surface_weight": design.controller.surface_weight,
+        }
         structure.update({f"controller.{k}": getattr(design.controller, k) for k in law.structural})
         return closed_loop(self.base.replace(structure))
 
