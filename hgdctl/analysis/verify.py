@@ -533,7 +533,7 @@ def _verify(
     model = Model(A=A, g=g.ravel(), dA=dA, dg=dg.ravel(), K=K.ravel(), xi0=Bound(xi0_value, xi0_method))
     if not math.isfinite(model.xi0.value):
         raise VerifyError(f"{source}: verify: xi0 is not finite over ||x|| <= {region.radius:g}; reduce the region")
-    P = np.array(ctrl.law.P).reshape(n, n) if getattr(ctrl.law, "weighted", False) else None
+    P = np.array(getattr(ctrl.law, "P", ())).reshape(n, n) if getattr(ctrl.law, "weighted", False) else None
     bounds, conds = check(model, gains, region.radius, P)
     if cond_u is not None:
         conds.append(cond_u)
@@ -598,7 +598,7 @@ def _confirm(
     xc = ctrl.x
     law = ctrl.law
     if getattr(law, "weighted", False):  # Gamma of the weighted surface reads P g, P Delta g
-        Pm = np.array(law.P).reshape(plant.n, plant.n)
+        Pm = np.array(getattr(law, "P", ())).reshape(plant.n, plant.n)
         g, dg = Pm @ g, Pm @ dg
     gam = ca.Function("gamma", [xc, ctrl.params.sym], [(b - ca.dot(xc, g)) / (b + ca.dot(xc, dg))])
     worst = next(c for c in conds if c.id == "31").worst_case.get("x")
