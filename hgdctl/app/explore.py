@@ -221,7 +221,7 @@ def _exploration(
     p: np.ndarray | None = None,
 ) -> Exploration:
     A, B = loop.plant.A, loop.plant.B
-    k_lin = loop.controller.linear_gain(None if p is None else p[loop.n_plant :])
+    k_lin = loop.controller.linear_gain(None if p is None else p[loop.n_plant : loop.n_plant + loop.n_ctrl])
     eig = _sorted(np.linalg.eigvals(A - B @ k_lin))
     result = dataclasses.replace(result, name=label)
     return Exploration(label, design, nom, eig, result, metrics(result), time.perf_counter() - t0)

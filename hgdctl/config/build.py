@@ -18,12 +18,14 @@ import scipy.linalg
 from hgdctl.config.choices import LAWS
 from hgdctl.config.design import Design
 from hgdctl.control.controller import Controller
+from hgdctl.control.estimator import Estimator, MeasuredController
 from hgdctl.control.laws import Law, Qismc, Smc
 from hgdctl.control.nominal import NominalDesign, design_nominal
 from hgdctl.control.spec import NominalSpec
 from hgdctl.core.errors import DesignError
 from hgdctl.model.base import PlantModel
 from hgdctl.model.plant import HarmonicDrive
+from hgdctl.model.sensing import Sensing
 from hgdctl.sim.closedloop import ClosedLoop
 from hgdctl.sim.result import SimResult
 
@@ -130,6 +132,22 @@ def build(design: Design, ts: float | None = None) -> Parts:
     return Parts(plant, nominal, law, controller)
 
 
+def sensing_of(design: Design, plant: PlantModel, controller: Controller) -> tuple[Sensing, MeasuredController] | None:
+    """The design's encoders and the controller reading them through its estimator, or None (``kind = 'state'``)."""
+    if design.estimator.kind == "state":
+        return None
+    sensing = Sensing(design.sensing, plant.measured_states, plant.n)
+    est = Estimator(
+        design.estimator,
+        controller,
+        plant.measured_states,
+        plant.velocity_states,
+        sensing.covariance,
+        design.source_of("estimator.kind"),
+    )
+    return sensing, MeasuredController(controller, est)
+
+
 _CACHE: dict[str, ClosedLoop] = {}
 
 
@@ -138,7 +156,17 @@ def closed_loop(design: Design) -> ClosedLoop:
     key = design.digest()
     if key not in _CACHE:
         parts = build(design)
-        _CACHE[key] = ClosedLoop(parts.plant, parts.controller, design.simulation, design.name, design.source)
+        sensed = sensing_of(design, parts.plant, parts.controller)
+        sensing, measured = sensed if sensed is not None else (None, None)
+        _CACHE[key] = ClosedLoop(
+            parts.plant,
+            parts.controller,
+            design.simulation,
+            design.name,
+            design.source,
+            sensing=sensing,
+            measured=measured,
+        )
     loop = _CACHE[key]
     loop.origins = dict(design.origins)  # this call's option sources, for the cost refusal's message
     return loop

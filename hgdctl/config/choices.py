@@ -7,6 +7,7 @@ known to the design files as soon as it is registered here or in its module.
 
 from __future__ import annotations
 
+from hgdctl.control.estimator import ESTIMATOR_KINDS, OBSERVER_GAINS
 from hgdctl.control.laws import Ismc, Law, NoLaw, Qismc, Smc
 from hgdctl.control.nominal import NOMINAL_METHODS
 from hgdctl.control.surfaces import INTEGRATIONS
@@ -33,4 +34,6 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("controller", "surface_weight"): ("identity", "lyapunov", "explicit"),
     ("simulation", "method"): METHODS,
     ("simulation", "tableau"): tuple(TABLEAUS),
+    ("estimator", "kind"): ESTIMATOR_KINDS,
+    ("estimator", "gain"): OBSERVER_GAINS,
 }

@@ -2,6 +2,7 @@
 
 A design file has a top-level ``name`` (a C identifier) and the tables
 ``[plant]``, ``[nominal]``, ``[controller]``, ``[simulation]`` and, optionally,
+``[sensing]`` and ``[estimator]`` (encoders and a state estimator of a sampled-data design),
 ``[verify]`` and ``[montecarlo]``. Every key has a default (the paper's case), so a
 design file only needs what differs. ``overrides`` take ``"section.key=VALUE"``
 strings where VALUE is a TOML literal, as the ``--set`` option of every command.
@@ -25,10 +26,12 @@ from typing import Any
 from hgdctl.analysis.spec import VerifySpec
 from hgdctl.campaigns.spec import MonteCarloSpec
 from hgdctl.config.choices import CHOICES
+from hgdctl.control.estimator import EstimatorSpec
 from hgdctl.control.spec import ControllerSpec, NominalSpec
 from hgdctl.core.errors import DesignError
 from hgdctl.core.names import name_problem
 from hgdctl.core.output import protect
+from hgdctl.model.sensing import SensingSpec
 from hgdctl.model.spec import DRIVE_DATA, PlantSpec
 from hgdctl.sim.integrators import RTOL_MIN
 from hgdctl.sim.spec import SimulationSpec
@@ -36,10 +39,12 @@ from hgdctl.sim.spec import SimulationSpec
 __all__ = [
     "ControllerSpec",
     "Design",
+    "EstimatorSpec",
     "DesignError",
     "MonteCarloSpec",
     "NominalSpec",
     "PlantSpec",
+    "SensingSpec",
     "SimulationSpec",
     "VerifySpec",
     "from_dict",
@@ -59,6 +64,8 @@ class Design:
     nominal: NominalSpec = field(default_factory=NominalSpec)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     simulation: SimulationSpec = field(default_factory=SimulationSpec)
+    sensing: SensingSpec = field(default_factory=SensingSpec)
+    estimator: EstimatorSpec = field(default_factory=EstimatorSpec)
     verify: VerifySpec = field(default_factory=VerifySpec)
     montecarlo: MonteCarloSpec = field(default_factory=MonteCarloSpec)
     source: str = field(default="<defaults>", compare=False)
@@ -105,6 +112,8 @@ _SECTIONS = {
     "nominal": NominalSpec,
     "controller": ControllerSpec,
     "simulation": SimulationSpec,
+    "sensing": SensingSpec,
+    "estimator": EstimatorSpec,
     "verify": VerifySpec,
     "montecarlo": MonteCarloSpec,
 }
@@ -152,6 +161,10 @@ def _assign(data: dict[str, Any], dotted: str, value: Any, source: str) -> None:
     data[section][key] = value
 
 
+#: List-valued keys that also take one number (for every entry).
+_SCALAR_LISTS = ("sensing.noise",)
+
+
 def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -173,6 +186,8 @@ def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
             raise DesignError(source, where, f"expected a string, got {value!r}")
         return value
     if typing.get_origin(tp) is tuple:
+        if where in _SCALAR_LISTS and isinstance(value, int | float) and not isinstance(value, bool):
+            value = [value]
         if not isinstance(value, list | tuple):
             raise DesignError(source, where, f"expected a list of numbers, got {value!r}")
         return tuple(_coerce(v, float, f"{where}[{i}]", source) for i, v in enumerate(value))
@@ -335,6 +350,7 @@ def validate(d: Design) -> None:
             f"must be a multiple of simulation.ts = {s.ts:g} s",
             ("simulation.ts",),
         )
+    _validate_sensing(d, nx)
     v = d.verify
     _need(v.radius >= 0, d, "verify.radius", "must be > 0 (or 0 for the run's largest ||x||)")
     _need(v.epsilon1 > 0, d, "verify.epsilon1", "must be > 0, (33)")
@@ -409,6 +425,57 @@ def _validate_drive(p: PlantSpec, d: Design) -> None:
             f"plant.{given[0]}" if given else "plant",
             "coefficients = 'paper' uses the printed (51) and ignores drive data; set plant.coefficients = "
             "'physical' (or 'consistent') to compute (13)-(14) from it",
+        )
+
+
+def _validate_sensing(d: Design, nx: int) -> None:
+    """``[sensing]`` and ``[estimator]``: counts, noise and delay in range, poles inside the unit circle."""
+    se, es, ts = d.sensing, d.estimator, d.simulation.ts
+    for key in ("motor_cpr", "load_cpr"):
+        _need(getattr(se, key) >= 0, d, f"sensing.{key}", f"must be >= 0 (counts per revolution; 0 = exact), got "
+              f"{getattr(se, key)}")
+    _need(len(se.noise) in (1, 2), d, "sensing.noise", "expected one standard deviation (rad) or [motor, load]")
+    _need(min(se.noise) >= 0, d, "sensing.noise", f"standard deviations must be >= 0 (rad), got {list(se.noise)}")
+    _need(se.delay in (0, 1), d, "sensing.delay", f"must be 0 or 1 (whole samples), got {se.delay}")
+    _need(se.seed >= 0, d, "sensing.seed", f"must be a non-negative integer, got {se.seed}")
+    if es.kind == "state":
+        _need(
+            se.exact,
+            d,
+            "sensing",
+            "the encoders are read by an estimator; estimator.kind = 'state' reads the exact state: set "
+            "estimator.kind to 'difference' or 'observer'",
+        )
+        return
+    _need(
+        ts > 0,
+        d,
+        "estimator.kind",
+        f"{es.kind!r} reads encoders every sample; set simulation.ts > 0 (a continuous-time design reads the exact "
+        "state)",
+        ("simulation.ts",),
+    )
+    _need(es.cutoff >= 0, d, "estimator.cutoff", f"must be >= 0 (Hz; 0 = 0.05 / ts), got {es.cutoff:g}")
+    if es.kind == "difference" and es.cutoff > 0:
+        _need(
+            es.cutoff < 0.5 / ts,
+            d,
+            "estimator.cutoff",
+            f"{es.cutoff:g} Hz is not below the Nyquist frequency {0.5 / ts:g} Hz",
+            ("simulation.ts",),
+        )
+    if es.kind == "observer" and es.gain == "place" and es.poles:
+        _need(len(es.poles) == nx, d, "estimator.poles", f"expected {nx} poles (one per state), got {len(es.poles)}")
+        _need(
+            len(es.poles_im) in (0, nx), d, "estimator.poles_im", f"expected {nx} imaginary parts or none"
+        )
+        im = es.poles_im or (0.0,) * nx
+        big = [abs(complex(a, b)) for a, b in zip(es.poles, im, strict=True)]
+        _need(
+            max(big) < 1,
+            d,
+            "estimator.poles",
+            f"discrete observer poles must lie inside the unit circle; |z| reaches {max(big):g}",
         )
 
 

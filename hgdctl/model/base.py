@@ -60,6 +60,9 @@ class PlantModel(ABC):
     output_name: str = "y"
     #: Indices of velocity states: set to 0 in part of the verification's sample points (sticking).
     velocity_states: tuple[int, ...] = ()
+    #: Indices of the positions an encoder measures (`hgdctl.model.sensing`); ``velocity_states[i]`` is the
+    #: derivative of ``measured_states[i]`` where both are given.
+    measured_states: tuple[int, ...] = ()
 
     @property
     def n(self) -> int:

@@ -62,6 +62,7 @@ class HarmonicDrive(PlantModel):
     input_names = ("u",)
     output_name = "e"
     velocity_states = (1, 3)
+    measured_states = (0, 2)  # motor and load encoders: q_m, q_l
 
     def __init__(self, spec: PlantSpec) -> None:
         self.spec = spec

@@ -67,6 +67,9 @@ class AdaptivePath:
         Build the sampled-data engine (the controller's step every ``ts``) instead of the continuous one.
     bound : float
         A run whose |x| exceeds this anywhere in the log is reported ``diverged``.
+    measured_step : casadi.Function, optional
+        A controller reading encoders (``ClosedLoop.measured_step``: (x, z, p, v) -> (u, z_next, s, u0, u1,
+        u_cmd, xhat), v the noise of the sample) instead of the controller's state step.
     """
 
     def __init__(
@@ -77,6 +80,7 @@ class AdaptivePath:
         plant_rhs: ca.Function,
         sampled: bool,
         bound: float,
+        measured_step: ca.Function | None = None,
     ) -> None:
         self.plant = plant
         self.controller = controller
@@ -86,10 +90,10 @@ class AdaptivePath:
         self.sampled = sampled
         self.bound = bound
         self.engine: AdaptiveLoop | SampledLoop
+        self.measured = measured_step is not None
         if sampled:
-            self.engine = SampledLoop(
-                self._held_plant(plant_rhs), controller.step_function, self._plant_outputs(), peak_points=PEAK_POINTS
-            )
+            step = measured_step if measured_step is not None else controller.step_function
+            self.engine = SampledLoop(self._held_plant(plant_rhs), step, self._plant_outputs(), peak_points=PEAK_POINTS)
         else:
             self.engine = AdaptiveLoop(rhs, self._loop_outputs(), peak_points=PEAK_POINTS)
 
@@ -156,13 +160,18 @@ class AdaptivePath:
         log_period: float,
         ts: float,
         s: Settings,
+        sample_inputs: np.ndarray | None = None,
     ) -> SimResult:
-        """One run of the sampled-data loop from x0 with the controller state z0 and p = [plant; controller]."""
+        """One run of the sampled-data loop from x0 with the controller state z0 and p = [plant; controller].
+
+        A controller reading encoders takes its whole state z0 (its last entry the law's z) and the noise of
+        every sample ``sample_inputs``; its estimate is logged as `SimResult.xhat`.
+        """
         assert isinstance(self.engine, SampledLoop)
         n = self.n
         r = self.engine.run(
             np.r_[x0, 0.0, 0.0],
-            np.array([z0]),
+            np.atleast_1d(np.asarray(z0, dtype=float)),
             p[: self.n_plant],
             p[self.n_plant :],
             d if self.plant.nd else None,
@@ -174,13 +183,18 @@ class AdaptivePath:
             max_step=s.max_step,
             max_steps=s.max_steps,
             method=s.tableau,
+            sample_inputs=sample_inputs,
         )
         k = r.n_logged
-        X, Z = r.states[:k], r.controller_state[:k, 0]
+        X, Z = r.states[:k], r.controller_state[:k, -1]
         W = np.column_stack([X[:, :n], Z, X[:, n], X[:, n + 1]])
         law = tuple(r.controller_outputs[:k, r.controller_peaks.names.index(nm)] for nm in LAW_OUTPUTS)
         peaks = _merge(r.controller_peaks, LAW_OUTPUTS, r.peaks, PLANT_OUTPUTS)
-        return self._result(W, law, r.outputs[:k, r.peaks.names.index("e")], r, peaks, log_period, ts, s)
+        result = self._result(W, law, r.outputs[:k, r.peaks.names.index("e")], r, peaks, log_period, ts, s)
+        if self.measured:
+            first = r.controller_peaks.names.index("xhat[0]")
+            result = replace(result, xhat=r.controller_outputs[:k, first : first + n].T.copy())
+        return result
 
     def _result(
         self,

@@ -39,11 +39,13 @@ import casadi as ca
 import numpy as np
 
 from hgdctl.control.controller import Controller
+from hgdctl.control.estimator import MeasuredController
 from hgdctl.control.nominal import NominalDesign
 from hgdctl.core.cbuild import build_library, flatten, generate, work_sizes
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.templates import render
 from hgdctl.model.base import PlantModel
+from hgdctl.model.sensing import Sensing
 from hgdctl.sim.adaptive import AdaptivePath, Settings
 from hgdctl.sim.integrators import IntegratorError
 from hgdctl.sim.result import SimResult
@@ -113,6 +115,11 @@ class ClosedLoop:
         Names the runs (`SimResult.name`).
     source : str
         Where the settings came from, for error messages.
+    sensing : Sensing, optional
+        The encoders (`hgdctl.model.sensing`); with ``measured``, the controller reads their measurement.
+    measured : MeasuredController, optional
+        The controller with its estimator (`hgdctl.control.estimator`), reading ``sensing``'s y at each sample
+        (sampled-data loops only): plant -> sensing -> estimator -> law.
 
     Attributes
     ----------
@@ -128,6 +135,8 @@ class ClosedLoop:
         simulation: SimulationSpec,
         name: str = "",
         source: str = "<model>",
+        sensing: Sensing | None = None,
+        measured: MeasuredController | None = None,
     ) -> None:
         if controller.n != plant.n or controller.m != plant.m:
             raise HgdctlError(
@@ -136,9 +145,17 @@ class ClosedLoop:
             )
         if len(simulation.x0) != plant.n:
             raise HgdctlError(f"{source}: simulation.x0: expected {plant.n} entries, got {len(simulation.x0)}")
+        if (sensing is None) != (measured is None):
+            raise HgdctlError(f"{source}: a controller reading measurements needs both the sensing and the estimator")
+        if measured is not None and not simulation.ts > 0:
+            raise HgdctlError(f"{source}: sensing: encoders and an estimator need a sampled-data controller (ts > 0)")
+        if measured is not None and measured.controller is not controller:
+            raise HgdctlError(f"{source}: the estimator feeds another controller than the loop's")
         self.plant = plant
         self.controller = controller
         self.simulation = simulation
+        self.sensing = sensing
+        self.measured = measured
         self.name = name
         self.source = source
         self.origins: dict[str, str] = {}
@@ -146,6 +163,7 @@ class ClosedLoop:
         self.n = plant.n
         self.n_plant = plant.params.sym.numel()
         self.n_ctrl = controller.params.sym.numel()
+        self.n_est = measured.estimator.params.sym.numel() if measured is not None else 0
         self._lib: ctypes.CDLL | None = None
         self._adaptive: AdaptivePath | None = None
         self._output = plant.output_function()
@@ -184,18 +202,59 @@ class ClosedLoop:
         self.plant_step = ca.simpleRK(self.plant_rhs, 1, 4).expand()
         jac = ca.densify(ca.jacobian(wdot[: n + 1], w[: n + 1]))
         self.jacobian = ca.Function("cl_jac", [w, pe], [jac])
+        if self.measured is not None:
+            self._build_measured()
+
+    def _build_measured(self) -> None:
+        """The sampled controller with encoders: ``(x, [mem; zc], [controller; estimator], v) -> outputs``."""
+        assert self.sensing is not None and self.measured is not None
+        sense, mc = self.sensing.function(), self.measured
+        nsm = self.sensing.nmem
+        x, v = ca.SX.sym("x", self.n), ca.SX.sym("v", self.sensing.ny)
+        zs, pm = ca.SX.sym("zs", nsm + mc.nz), ca.SX.sym("pm", self.n_ctrl + self.n_est)
+        y, mem = sense(x, v, zs[:nsm])
+        u, zc, s_, u0, u1, u_cmd, xhat = mc.step_y_function(y, zs[nsm:], pm)
+        self.sense_function = sense
+        self.measured_step = ca.Function(
+            "mstep",
+            [x, zs, pm, v],
+            [u, ca.vertcat(mem, zc), s_, u0, u1, u_cmd, xhat],
+            ["x", "z", "p", "v"],
+            ["u", "z_next", "s", "u0", "u1", "u_cmd", "xhat"],
+        )
+
+    def samples(self) -> int:
+        """Controller samples of a sampled-data run: n_log m + 1 (the last at the horizon)."""
+        sim = self.simulation
+        return self.log_count() * round(sim.log_period / sim.ts) + 1
+
+    def noise(self, seed: int | None = None) -> np.ndarray:
+        """The encoders' noise of every sample of a run, (samples, ny) rad, from ``seed`` (default the sensing's)."""
+        assert self.sensing is not None
+        return np.ascontiguousarray(self.sensing.noise_sequence(self.samples(), seed))
+
+    def measured_start(self, x0: np.ndarray, p: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(delay memory, controller state [estimator memory; z]) at sample 0, from the first measurement."""
+        assert self.sensing is not None and self.measured is not None
+        mem0 = self.sensing.initial_memory(x0, V[0])
+        y0, _ = self.sense_function(x0, V[0], mem0 if mem0.size else ca.DM(0, 1))
+        zc0 = np.array(self.measured.init_y_function(y0, p[self.n_plant :]), dtype=float).ravel()
+        return mem0, zc0
 
     @property
     def parameters(self) -> np.ndarray:
         """The numeric parameter vector [plant; controller]."""
-        return np.concatenate([self.plant.params.values, self.controller.params.values])
+        est = self.measured.estimator.params.values if self.measured is not None else np.zeros(0)
+        return np.concatenate([self.plant.params.values, self.controller.params.values, est])
 
     def parameters_with(self, plant: dict | None = None, controller: dict | None = None) -> np.ndarray:
         """Return the parameter vector with named plant/controller entries replaced (unknown names raise)."""
+        est = self.measured.estimator.params.values if self.measured is not None else np.zeros(0)
         return np.concatenate(
             [
                 self.plant.params.with_values(**(plant or {})),
                 self.controller.params.with_values(**(controller or {})),
+                est,
             ]
         )
 
@@ -222,7 +281,7 @@ class ClosedLoop:
     def z0(self, x0: np.ndarray, p: np.ndarray | None = None) -> float:
         """The controller's initial surface integral at x0 with parameters p."""
         p = self.parameters if p is None else p
-        return float(self.controller.init_function(x0, p[self.n_plant :]))
+        return float(self.controller.init_function(x0, p[self.n_plant : self.n_plant + self.n_ctrl]))
 
     def auto_step(self, x0: np.ndarray, p: np.ndarray | None = None) -> float:
         """Accuracy step from the fastest mode at x0: |lambda| h <= AUTO_STEP_RATIO, within [1e-8, MAX_AUTO_STEP] s.
@@ -245,6 +304,8 @@ class ClosedLoop:
                 flatten("ctrl_law", self.controller.law_function),
                 flatten("cl_jac", self.jacobian),
             ]
+            if self.measured is not None:
+                fns += [flatten("sense", self.sense_function), flatten("ctrl_step_y", self.measured.step_y_function)]
             driver = render(
                 "hgdctl.sim",
                 "loop.c.in",
@@ -254,6 +315,11 @@ class ClosedLoop:
                 NPK=self.n_ctrl,
                 **work_sizes(fns),
             )
+            if self.measured is not None:
+                assert self.sensing is not None
+                driver += render(
+                    "hgdctl.sim", "loop_sensed.c.in", NY=self.sensing.ny, NSM=self.sensing.nmem, NZC=self.measured.nz
+                )
             lib = build_library(generate(fns, "hgdsim") + driver, "hgdsim")
             lib.hgd_run_cont.restype = ctypes.c_int
             lib.hgd_run_cont.argtypes = [_DBL, _DBL, _DBL, ctypes.c_long, ctypes.c_long, ctypes.c_double, _DBL, _DBL]
@@ -274,6 +340,17 @@ class ClosedLoop:
                 ctypes.c_void_p,
                 ctypes.POINTER(ctypes.c_int),
             ]
+            if self.measured is not None:
+                lib.hgd_run_sensed.restype = ctypes.c_int
+                lib.hgd_run_sensed.argtypes = [
+                    *(_DBL,) * 7,
+                    *(ctypes.c_long,) * 3,
+                    ctypes.c_double,
+                    *(_DBL,) * 3,
+                    ctypes.c_void_p,
+                    ctypes.c_void_p,
+                    ctypes.POINTER(ctypes.c_int),
+                ]
             self._lib = lib
         return self._lib
 
@@ -312,6 +389,7 @@ class ClosedLoop:
         dt: float | None = None,
         disturbance: np.ndarray | None = None,
         warn: bool = True,
+        noise_seed: int | None = None,
     ) -> SimResult:
         """Simulate the closed loop with fixed-step RK4 and return the logged `SimResult` (``run(method="rk4")``).
 
@@ -331,8 +409,11 @@ class ClosedLoop:
         warn : bool
             Check the finished run: emit `CoarseStepWarning` when |lambda_max| dt over its
             states exceeds RK4's stability limit 2.785.
+        noise_seed : int, optional
+            Seed of the encoders' noise (a loop with sensing; default ``sensing.seed``).
         """
         sim = self.simulation
+        self._noise_seed = noise_seed
         p = np.ascontiguousarray(self.parameters if p is None else p, dtype=float)
         x0 = self._x0(x0)
         if dt:
@@ -425,7 +506,19 @@ class ClosedLoop:
         W = np.zeros((nl + 1, self.n + 3))
         L = np.zeros((nl + 1, LAW_LOGS))  # u, s, u0, u1, u_cmd at the log instants
         lib = self.library()
-        if sim.ts > 0:
+        XH = None
+        if self.measured is not None:
+            V = self.noise(getattr(self, "_noise_seed", None))
+            mem0, zc0 = self.measured_start(x0, p, V)
+            w0[self.n] = zc0[-1]
+            XH = np.zeros((nl + 1, self.n))
+            pm = np.ascontiguousarray(p[self.n_plant :])
+            rc = ctypes.c_int(0)
+            code = lib.hgd_run_sensed(
+                *(_ptr(w0), _ptr(np.r_[mem0, 0.0]), _ptr(zc0), _ptr(p), _ptr(pm), _ptr(d), _ptr(V)),
+                *(nl, m, ns, h, _ptr(W), _ptr(L), _ptr(XH), None, None, ctypes.byref(rc)),
+            )
+        elif sim.ts > 0:
             rc = ctypes.c_int(0)
             code = lib.hgd_run_sampled(
                 _ptr(w0), _ptr(p), _ptr(d), nl, m, ns, h, _ptr(W), _ptr(L), None, None, ctypes.byref(rc)
@@ -440,6 +533,8 @@ class ClosedLoop:
         fail = int(beyond[0]) if beyond.size else (None if code == 0 else code)
         status = "ok" if fail is None else "diverged"
         result = self._result(fine[::k], L[:n:k], h, status)
+        if XH is not None:
+            result = dataclasses.replace(result, xhat=XH[:n].T.copy())
         if code == 0 and k > 1:  # quadratures at the true end of the run
             result = dataclasses.replace(result, int_u2=float(fine[-1, self.n + 1]), int_e2=float(fine[-1, self.n + 2]))
         if fail is not None:
@@ -483,6 +578,58 @@ class ClosedLoop:
             status = f"step returned {rc.value}"
         return self._result(W[:n], L[:n], h, status), samples, rc.value
 
+    def run_external_y(
+        self, ctrl: int, ctx: int, z0: float = 0.0, p: np.ndarray | None = None, x0: np.ndarray | None = None,
+        noise_seed: int | None = None,
+    ) -> tuple[SimResult, int, int]:
+        """Run the sampled-data loop with encoders and a C controller that reads the measurement.
+
+        ``ctrl`` is the address of ``int f(void* ctx, const double* y, double* out)`` writing
+        [u, z, s, u0, u1, u_cmd, xhat (n)] (the driver's ``hgd_ctrl_y_fn``), ``ctx`` its state, already
+        initialised from the first measurement (`first_measurement`); the encoders, noise (``noise_seed``),
+        delay, plant and RK4 driver are those of ``run(method="rk4")``. Returns as `run_external`.
+        """
+        sim = self.simulation
+        if self.measured is None or self.sensing is None:
+            raise SimulationError(f"{self.source}: estimator.kind: a measurement controller needs sensing and an estimator")
+        p = np.ascontiguousarray(self.parameters if p is None else p, dtype=float)
+        x0 = self._x0(x0)
+        h, n_log, m, n_sub = self.timing()
+        d = self._disturbance(None, n_log)
+        V = self.noise(noise_seed)
+        mem0 = self.sensing.initial_memory(x0, V[0])
+        w0 = np.ascontiguousarray(np.r_[x0, z0, 0.0, 0.0])
+        W = np.zeros((n_log + 1, self.n + 3))
+        L = np.zeros((n_log + 1, LAW_LOGS))
+        XH = np.zeros((n_log + 1, self.n))
+        pm = np.ascontiguousarray(p[self.n_plant :])
+        zc0 = np.zeros(self.measured.nz)
+        rc = ctypes.c_int(0)
+        code = self.library().hgd_run_sensed(
+            *(_ptr(w0), _ptr(np.r_[mem0, 0.0]), _ptr(zc0), _ptr(p), _ptr(pm), _ptr(d), _ptr(V)),
+            *(n_log, m, n_sub, h, _ptr(W), _ptr(L), _ptr(XH), ctrl, ctx, ctypes.byref(rc)),
+        )
+        if code == 0:
+            n, samples = n_log + 1, n_log * m + 1
+        elif code > 0:
+            n, samples = code, code * m
+        else:
+            n, samples = -code, (-code - 1) * m + 1
+        status = "ok" if code == 0 and np.max(np.abs(W[:n, : self.n])) <= DIVERGENCE_BOUND else "diverged"
+        if code < 0:
+            status = f"step returned {rc.value}"
+        result = dataclasses.replace(self._result(W[:n], L[:n], h, status), xhat=XH[:n].T.copy())
+        return result, samples, rc.value
+
+    def first_measurement(self, x0: np.ndarray | None = None, noise_seed: int | None = None) -> np.ndarray:
+        """The controller's measurement y at sample 0 (rad): what a C ``_init_y`` starts from."""
+        assert self.sensing is not None
+        x0 = self._x0(x0)
+        V = self.noise(noise_seed)
+        mem0 = self.sensing.initial_memory(x0, V[0])
+        y0, _ = self.sense_function(x0, V[0], mem0 if mem0.size else ca.DM(0, 1))
+        return np.array(y0, dtype=float).ravel()
+
     # -- integrator dispatch --------------------------------------------------------------------
     def run(
         self,
@@ -498,6 +645,7 @@ class ClosedLoop:
         atol: float | None = None,
         max_step: float | None = None,
         max_steps: int | None = None,
+        noise_seed: int | None = None,
     ) -> SimResult:
         """Simulate the closed loop and return the logged `SimResult`, with the integrator of ``simulation.method``.
 
@@ -518,6 +666,8 @@ class ClosedLoop:
             ``adaptive`` or ``rk4``; default ``simulation.method`` (``rk4`` when ``dt`` is given).
         tableau, rtol, atol, max_step, max_steps : optional
             Adaptive settings (default the ``simulation`` table's; units there).
+        noise_seed : int, optional
+            Seed of the encoders' noise (a loop with sensing; default ``sensing.seed``).
         """
         sim = self.simulation
         method = method or ("rk4" if dt else sim.method)
@@ -526,7 +676,7 @@ class ClosedLoop:
                 f"{self.source}: simulation.method: unknown {method!r}; use one of {', '.join(METHODS)}"
             )
         if method == "rk4":
-            return self._with_rk4_stats(self.run_rk4(p, x0, dt, disturbance, warn))
+            return self._with_rk4_stats(self.run_rk4(p, x0, dt, disturbance, warn, noise_seed))
         tableau = tableau or sim.tableau
         if tableau not in TABLEAUS:
             raise SimulationError(
@@ -544,10 +694,15 @@ class ClosedLoop:
             max_step=sim.max_step if max_step is None else max_step,
             max_steps=sim.max_attempts if max_steps is None else max_steps,
         )
-        return self.run_adaptive(p, x0, disturbance, settings)
+        return self.run_adaptive(p, x0, disturbance, settings, noise_seed)
 
     def run_adaptive(
-        self, p: np.ndarray | None, x0: np.ndarray | None, disturbance: np.ndarray | None, settings: Settings
+        self,
+        p: np.ndarray | None,
+        x0: np.ndarray | None,
+        disturbance: np.ndarray | None,
+        settings: Settings,
+        noise_seed: int | None = None,
     ) -> SimResult:
         """One run on the compiled adaptive engine (`hgdctl.sim.adaptive`); arguments as for `run`."""
         sim = self.simulation
@@ -570,7 +725,13 @@ class ClosedLoop:
         d = self._disturbance(disturbance, n_log)
         path = self.adaptive_path()
         try:
-            if sim.ts > 0:
+            if self.measured is not None:
+                V = self.noise(noise_seed)
+                mem0, zc0 = self.measured_start(x0, p, V)
+                result = path.run_sampled(
+                    x0, np.r_[mem0, zc0], p, d, n_log, sim.log_period, sim.ts, settings, sample_inputs=V
+                )
+            elif sim.ts > 0:
                 result = path.run_sampled(x0, self.z0(x0, p), p, d, n_log, sim.log_period, sim.ts, settings)
             else:
                 w0 = np.r_[x0, self.z0(x0, p), 0.0, 0.0]
@@ -586,7 +747,13 @@ class ClosedLoop:
         if self._adaptive is None:
             sampled = self.simulation.ts > 0
             self._adaptive = AdaptivePath(
-                self.plant, self.controller, self.rhs, self.plant_rhs, sampled, DIVERGENCE_BOUND
+                self.plant,
+                self.controller,
+                self.rhs,
+                self.plant_rhs,
+                sampled,
+                DIVERGENCE_BOUND,
+                getattr(self, "measured_step", None),
             )
         return self._adaptive
 

@@ -381,8 +381,10 @@ class SampledLoop(_Engine):
         self.nx, self.nu, self.npar = f.numel_in(0), f.numel_in(1), f.numel_in(2)
         if f.n_out() != 1 or f.numel_out(0) != self.nx:
             raise IntegratorError(f"plant: must return one output xdot of {self.nx} entries (the size of x)")
-        ctrl = _sx(controller, "ad_ctrl", "controller", 3)
+        ctrl = _sx(controller, "ad_ctrl", "controller", 4 if controller.n_in() == 4 else 3)
         self.nxc, self.nz, self.npc = ctrl.numel_in(0), ctrl.numel_in(1), ctrl.numel_in(2)
+        # A fourth input is per-sample data (e.g. sensor noise): row k of `run`'s sample_inputs at sample k.
+        self.nv = ctrl.numel_in(3) if ctrl.n_in() == 4 else 0
         if self.nxc > self.nx:
             raise IntegratorError(f"controller: reads {self.nxc} states, the plant has only {self.nx}")
         if ctrl.n_out() < 2 or ctrl.numel_out(0) != self.nu or ctrl.numel_out(1) != self.nz:
@@ -412,12 +414,14 @@ class SampledLoop(_Engine):
         offsets = np.cumsum([0] + [self.controller.numel_out(i) for i in range(self.controller.n_out())])
         res = "".join(f"  c->res[{i}] = co + {o};\n" for i, o in enumerate(offsets[:-1]))
         wrapper = (
-            "static void ad_ctrl_eval(ad_ctx* c, const double* x, const double* z, const double* pc, double* co) {\n"
+            "static void ad_ctrl_eval(ad_ctx* c, const double* x, const double* z, const double* pc, const double* v,\n"
+            "                         double* co) {\n"
             "  c->arg[0] = x;\n  c->arg[1] = z;\n  c->arg[2] = pc;\n"
-            f"{res}  ad_ctrl(c->arg, c->res, c->iw, c->work, 0);\n}}\n"
+            + ("  c->arg[3] = v;\n" if self.nv else "  (void)v;\n")
+            + f"{res}  ad_ctrl(c->arg, c->res, c->iw, c->work, 0);\n}}\n"
         )
         sizes = {"NW": self.nx, "NQ": self.npar + self.nu, "NY": self.ny, "NU": self.nu, "NZ": self.nz}
-        sizes |= {"NXC": self.nxc, "NCO": self.nco}
+        sizes |= {"NXC": self.nxc, "NCO": self.nco, "NV": self.nv}
         return [self.rhs, self.outputs, self.controller], sizes, "hgdads", wrapper
 
     def run(
@@ -438,6 +442,7 @@ class SampledLoop(_Engine):
         first_step: float | None = None,
         fixed_step: float | None = None,
         method: str | None = None,
+        sample_inputs: np.ndarray | None = None,
     ) -> SampledResult:
         """Run the sampled-data loop from t = 0 to n_log log_period in one C call.
 
@@ -457,6 +462,8 @@ class SampledLoop(_Engine):
             Controller period (s).
         rtol, atol, max_step, max_steps, first_step, fixed_step, method
             As for `AdaptiveLoop.run`; max_step applies inside a sample period.
+        sample_inputs : array_like, optional
+            (n_log m + 1, nv): the controller's fourth input at each sample (a controller with one).
         """
         x0 = _vector("x0", x0, self.nx)
         z0 = _vector("z0", z0, self.nz) if self.nz else np.zeros(1)
@@ -478,6 +485,12 @@ class SampledLoop(_Engine):
         atol_v = check_tolerances(rtol, atol, self.nx)
         settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps)
         settings[0] = rtol
+        if self.nv:
+            vs = np.ascontiguousarray(np.asarray(sample_inputs, dtype=float))
+            if vs.shape != (n_log * m + 1, self.nv):
+                raise IntegratorError(f"sample_inputs: expected shape {(n_log * m + 1, self.nv)}, got {vs.shape}")
+        else:
+            vs = np.zeros(1)
         W = np.full((n_log + 1, self.nx), np.nan)
         Z = np.full((n_log + 1, self.nz), np.nan)
         Y = np.full((n_log + 1, self.ny), np.nan)
@@ -486,7 +499,7 @@ class SampledLoop(_Engine):
         st = np.zeros(len(STAT_SLOTS))
         f = self._entry_point(method)
         code = f(
-            *(_ptr(x0), _ptr(z0), _ptr(p), ctypes.c_long(nd), _ptr(pc), _ptr(dist)),
+            *(_ptr(x0), _ptr(z0), _ptr(p), ctypes.c_long(nd), _ptr(pc), _ptr(vs), _ptr(dist)),
             *(ctypes.c_long(n_log), ctypes.c_long(m), ctypes.c_double(log_period / m)),
             *(_ptr(settings), _ptr(atol_v), ctypes.c_long(max_steps), ctypes.c_int(self.peak_points)),
             *(_ptr(W), _ptr(Z), _ptr(Y), _ptr(C), _ptr(pk), _ptr(cpk), _ptr(st)),

@@ -71,6 +71,10 @@ class SimResult:
     peaks : Peaks or None
         True extrema of u, s, u0, u1, u_cmd, e and x_norm = ||x|| over the run (adaptive; for a
         sampled-data controller u, s, u0, u1, u_cmd over every sample); None for RK4.
+    xhat : ndarray or None
+        The controller's estimate of the state at the log instants, shape (n, N), when it reads
+        measured positions through an estimator (`hgdctl.control.estimator`); None when it reads
+        the exact state.
     """
 
     time: np.ndarray
@@ -100,6 +104,7 @@ class SimResult:
     atol: float = 0.0
     stats: StepStats | None = None
     peaks: Peaks | None = None
+    xhat: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.u_cmd is None:
@@ -154,6 +159,11 @@ class SimResult:
                 f"{st.min_step:.3g} s, {st.rhs_evaluations} rhs evaluations"
             )
         return text
+
+    @property
+    def estimation_error(self) -> np.ndarray | None:
+        """x - x_hat at the log instants, (n, N); None without an estimator."""
+        return None if self.xhat is None else self.states - self.xhat
 
     @property
     def outputs(self) -> np.ndarray:

@@ -97,7 +97,7 @@ def plant_radius(loop: Any, x0: np.ndarray, p: np.ndarray) -> float:
         pe = ca.SX.sym("pe", loop.plant_rhs.size1_in(1))
         jac = ca.Function("plant_jac", [xq, pe], [ca.densify(ca.jacobian(loop.plant_rhs(xq, pe)[:n], xq)[:, :n])])
         _PLANT_JACOBIANS[loop] = jac
-    pc = p[loop.n_plant :]
+    pc = p[loop.n_plant : loop.n_plant + loop.n_ctrl]
     u = float(loop.controller.step_function(x0, loop.z0(x0, p), pc)[0])
     pe_val = np.r_[p[: loop.n_plant], np.zeros(loop.plant.nd), u]
     J = np.array(jac(np.r_[x0, 0.0, 0.0], pe_val))

@@ -1,0 +1,292 @@
+"""State estimators from measured positions, and the controller that reads measurements.
+
+Firmware reads encoders, not states. An `Estimator` turns the measured positions y (rad, the
+plant's ``measured_states``) into the estimate x_hat the control law acts on, with a memory
+carried from sample to sample; `MeasuredController` puts it in front of a `Controller`, as one
+CasADi SX expression that the simulator runs and the C export generates (``<name>_step_y``).
+
+Kinds (``[estimator] kind``):
+
+- ``difference``: positions as measured; each velocity the backward difference of its position,
+  (y_k - y_{k-1}) / Ts, through a first-order low-pass v_k = v_{k-1} + a (d_k - v_{k-1}) with
+  a = 1 - exp(-2 pi f_c Ts) (``cutoff`` f_c in Hz). Started at v = 0.
+- ``observer``: a discrete observer on the ZOH nominal model (Ad, Bd) in filter form. It keeps
+  the prediction x_pred of the state at this sample and, at each sample,
+
+      x_hat  = x_pred + M (y - C x_pred)          (correct with the new measurement)
+      u      = law(x_hat)
+      x_pred = Ad x_hat + Bd u                     (predict the next sample, u as applied)
+
+  so that the prediction error evolves as e+ = (Ad - L C) e with L = Ad M. ``gain = "place"``
+  places the eigenvalues of Ad - L C at ``poles`` (z-plane); ``gain = "kalman"`` takes the
+  steady-state Kalman gain (python-control's ``dlqe``, the predictor gain L) for the process
+  noise ``process_noise`` (per state, per sample) and the measurement covariance of the encoders
+  (noise^2 + count^2 / 12). Started at x_pred = the measured positions, other states 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from hgdctl.control.controller import Controller
+from hgdctl.core.errors import DesignError
+from hgdctl.core.symbolic import ParamSet
+
+__all__ = ["ESTIMATOR_KINDS", "OBSERVER_GAINS", "Estimator", "EstimatorSpec", "MeasuredController", "observer_gain"]
+
+#: ``[estimator] kind`` names.
+ESTIMATOR_KINDS = ("state", "difference", "observer")
+#: ``[estimator] gain`` names of an observer.
+OBSERVER_GAINS = ("place", "kalman")
+#: Default difference-filter cutoff as a fraction of the sampling rate (f_c = this / Ts).
+DEFAULT_CUTOFF_RATIO = 0.05
+#: Default observer poles: the nominal closed loop's continuous poles times this, mapped by z = exp(lambda Ts).
+DEFAULT_POLE_SPEEDUP = 4.0
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """How the controller obtains its state (``[estimator]``)."""
+
+    kind: str = "state"
+    """``state`` (the exact state, no encoders), ``difference`` or ``observer``."""
+    cutoff: float = 0.0
+    """``difference``: low-pass cutoff of the velocity estimate (Hz); 0: 0.05 / Ts (1/20 of the sampling rate)."""
+    gain: str = "place"
+    """``observer``: ``place`` (eigenvalues at ``poles``) or ``kalman`` (steady-state Kalman gain)."""
+    poles: tuple[float, ...] = ()
+    """``place``: the error eigenvalues of Ad - L C (z-plane, inside the unit circle), real parts, one per state;
+    empty: the nominal closed loop's poles 4 times faster, z = exp(4 lambda Ts)."""
+    poles_im: tuple[float, ...] = ()
+    """Imaginary parts matching ``poles`` (empty means all real)."""
+    process_noise: tuple[float, ...] = ()
+    """``kalman``: standard deviation of the process noise per sample, one per state (state units)."""
+
+
+def _embed(y: ca.SX, measured: tuple[int, ...], n: int) -> ca.SX:
+    """The n-vector with y at the measured indices and 0 elsewhere."""
+    out = [ca.SX(0)] * n
+    for i, k in enumerate(measured):
+        out[k] = y[i]
+    return ca.vertcat(*out)
+
+
+def _c_matrix(measured: tuple[int, ...], n: int) -> np.ndarray:
+    C = np.zeros((len(measured), n))
+    for i, k in enumerate(measured):
+        C[i, k] = 1.0
+    return C
+
+
+def observer_gain(
+    Ad: np.ndarray,
+    C: np.ndarray,
+    gain: str,
+    poles: np.ndarray | None = None,
+    process_cov: np.ndarray | None = None,
+    measurement_cov: np.ndarray | None = None,
+) -> np.ndarray:
+    """The predictor gain L (n x ny) of an observer: eig(Ad - L C) = ``poles``, or the steady-state Kalman gain."""
+    import control
+
+    if gain == "place":
+        return np.asarray(control.place(Ad.T, C.T, poles), dtype=float).T
+    L, _, _ = control.dlqe(Ad, np.eye(Ad.shape[0]), C, process_cov, measurement_cov)
+    return np.asarray(L, dtype=float)
+
+
+class Estimator:
+    """One estimator, symbolic: ``correct(y, mem) -> x_hat`` and ``update(x_hat, u, y, mem) -> mem_next``.
+
+    Parameters
+    ----------
+    spec : EstimatorSpec
+        Kind and tuning.
+    controller : Controller
+        The controller it feeds (its nominal (A, B), ZOH model, gain K and period Ts).
+    measured, velocity : tuple of int
+        The plant's measured position indices and their velocity indices (`PlantModel`).
+    measurement_cov : ndarray
+        Covariance of the measurement per sample (rad^2), for the Kalman gain.
+    source : str
+        Where the settings came from, for error messages.
+    """
+
+    def __init__(
+        self,
+        spec: EstimatorSpec,
+        controller: Controller,
+        measured: tuple[int, ...],
+        velocity: tuple[int, ...],
+        measurement_cov: np.ndarray,
+        source: str = "<design>",
+    ) -> None:
+        if spec.kind not in ESTIMATOR_KINDS[1:]:
+            raise DesignError(source, "estimator.kind", f"{spec.kind!r}: an estimator is 'difference' or 'observer'")
+        if not controller.ts > 0:
+            raise DesignError(source, "estimator.kind", "an estimator needs a sampled-data controller (simulation.ts > 0)")
+        self.spec = spec
+        self.kind = spec.kind
+        self.n, self.ts = controller.n, controller.ts
+        self.measured, self.velocity = tuple(measured), tuple(velocity)
+        self.ny = len(self.measured)
+        self.C = _c_matrix(self.measured, self.n)
+        self.params = ps = ParamSet("est")
+        if self.kind == "difference":
+            others = sorted(set(range(self.n)) - set(self.measured) - set(self.velocity[: self.ny]))
+            if len(self.velocity) < self.ny or others:
+                raise DesignError(
+                    source,
+                    "estimator.kind",
+                    "'difference' estimates positions and their velocities only; this model has other states "
+                    f"(indices {others}): use 'observer'",
+                )
+            fc = spec.cutoff or DEFAULT_CUTOFF_RATIO / self.ts
+            self.cutoff = fc
+            self.alpha = 1.0 - math.exp(-2.0 * math.pi * fc * self.ts)
+            self._alpha = ps.add("alpha", self.alpha)
+            self.nmem = 2 * self.ny  # [y_prev; v]
+            self.L = np.zeros((self.n, self.ny))
+        else:
+            Ad = np.array(controller.params.value("Ad")).reshape(self.n, self.n)
+            Bd = np.array(controller.params.value("Bd")).reshape(self.n, -1)
+            if spec.gain == "place":
+                poles = self.poles(controller)
+                try:
+                    L = observer_gain(Ad, self.C, "place", poles)
+                except Exception as exc:  # noqa: BLE001 - scipy's pole placement speaks for itself
+                    raise DesignError(source, "estimator.poles", f"cannot place the observer poles: {exc}") from None
+            else:
+                if len(spec.process_noise) != self.n or min(spec.process_noise) < 0 or max(spec.process_noise) <= 0:
+                    raise DesignError(
+                        source,
+                        "estimator.process_noise",
+                        f"gain = 'kalman' needs {self.n} non-negative standard deviations per sample (state units), "
+                        "not all 0",
+                    )
+                if not np.min(np.diag(measurement_cov)) > 0:
+                    raise DesignError(
+                        source,
+                        "sensing.noise",
+                        "gain = 'kalman' needs a measurement covariance > 0: set sensing.noise or encoder counts",
+                    )
+                Qn = np.diag(np.square(spec.process_noise))
+                try:
+                    L = observer_gain(Ad, self.C, "kalman", process_cov=Qn, measurement_cov=measurement_cov)
+                except Exception as exc:  # noqa: BLE001 - the Riccati solver's reason is the message
+                    raise DesignError(source, "estimator.process_noise", f"no steady-state Kalman gain: {exc}") from None
+            self.L = L
+            self.M = np.linalg.solve(Ad, L)  # filter gain: x_hat = x_pred + M (y - C x_pred)
+            self._M = ps.add("M", self.M)  # matrices keep their shape (stored column by column)
+            self._Ad = ps.add("Ad", Ad)
+            self._Bd = ps.add("Bd", Bd)
+            self.Ad, self.Bd = Ad, Bd
+            self.nmem = self.n  # x_pred
+
+    def poles(self, controller: Controller) -> np.ndarray:
+        """The requested observer poles (z-plane): ``poles`` (+ j ``poles_im``), or the default (class doc)."""
+        s = self.spec
+        if s.poles:
+            im = s.poles_im or (0.0,) * len(s.poles)
+            return np.array(s.poles) + 1j * np.array(im)
+        A = np.array(controller.context.A)
+        B = np.array(controller.context.B)
+        lam = np.linalg.eigvals(A - B @ controller.nominal.K.reshape(controller.m, -1))
+        return np.exp(DEFAULT_POLE_SPEEDUP * lam * self.ts)
+
+    @property
+    def error_matrix(self) -> np.ndarray:
+        """Ad - L C: the prediction error's transition (observer), whose eigenvalues are the poles."""
+        return self.Ad - self.L @ self.C
+
+    # -- symbolic pieces -----------------------------------------------------------------------
+    def correct(self, y: ca.SX, mem: ca.SX) -> ca.SX:
+        """The estimate x_hat at this sample from the measurement y and the memory."""
+        n, ny = self.n, self.ny
+        if self.kind == "difference":
+            y_prev, v = mem[:ny], mem[ny:]
+            v_new = v + self._alpha * ((y - y_prev) / self.ts - v)
+            out = _embed(y, self.measured, n)
+            for i in range(ny):
+                out[self.velocity[i]] = v_new[i]
+            return out
+        return mem + ca.mtimes(self._M, y - ca.vertcat(*[mem[k] for k in self.measured]))
+
+    def update(self, xhat: ca.SX, u: ca.SX, y: ca.SX) -> ca.SX:
+        """The memory for the next sample, from this sample's estimate, applied input and measurement."""
+        if self.kind == "difference":
+            return ca.vertcat(y, ca.vertcat(*[xhat[self.velocity[i]] for i in range(self.ny)]))
+        return ca.mtimes(self._Ad, xhat) + ca.mtimes(self._Bd, u)
+
+    def initial(self, y0: ca.SX) -> ca.SX:
+        """The memory at the first sample, from the first measurement (velocities, other states: 0)."""
+        if self.kind == "difference":
+            return ca.vertcat(y0, ca.SX.zeros(self.ny))
+        return _embed(y0, self.measured, self.n)
+
+
+class MeasuredController:
+    """A controller that reads measured positions through an estimator: one SX expression.
+
+    Its state is Zc = [estimator memory; the law's z], its parameters [controller; estimator].
+    """
+
+    def __init__(self, controller: Controller, estimator: Estimator) -> None:
+        self.controller = controller
+        self.estimator = estimator
+        self.n, self.m, self.ts = controller.n, controller.m, controller.ts
+        self.ny = estimator.ny
+        self.nmem = estimator.nmem
+        self.nz = self.nmem + 1
+        self.n_ctrl = controller.params.sym.numel()
+        self.p = ca.vertcat(controller.params.sym, estimator.params.sym)
+
+    @property
+    def values(self) -> np.ndarray:
+        """The parameter vector [controller; estimator]."""
+        return np.concatenate([self.controller.params.values, self.estimator.params.values])
+
+    @cached_property
+    def step_y_function(self) -> ca.Function:
+        """``step_y(y, zc, p) -> (u, zc_next, s, u0, u1, u_cmd, xhat)``: one sample from the measurement."""
+        est, ct = self.estimator, self.controller
+        y, zc = ca.SX.sym("y", self.ny), ca.SX.sym("zc", self.nz)
+        mem, z = zc[: self.nmem], zc[self.nmem]
+        xhat = est.correct(y, mem)
+        u, z_next, s, u0, u1, u_cmd = ct.step_function(xhat, z, ct.params.sym)
+        zc_next = ca.vertcat(est.update(xhat, u, y), z_next)
+        return ca.Function(
+            "step_y",
+            [y, zc, self.p],
+            [u, zc_next, s, u0, u1, u_cmd, xhat],
+            ["y", "zc", "p"],
+            ["u", "z_next", "s", "u0", "u1", "u_cmd", "xhat"],
+        )
+
+    @cached_property
+    def init_y_function(self) -> ca.Function:
+        """``init_y(y0, p) -> zc0``: the estimator's memory and the law's z at the first measurement."""
+        est, ct = self.estimator, self.controller
+        y0 = ca.SX.sym("y0", self.ny)
+        mem0 = est.initial(y0)
+        z0 = ct.init_function(est.correct(y0, mem0), ct.params.sym)
+        return ca.Function("init_y", [y0, self.p], [ca.vertcat(mem0, z0)], ["y0", "p"], ["zc0"])
+
+    @cached_property
+    def estimator_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
+        """The estimator alone, for the C export: ``correct(y, mem, pe) -> xhat``, ``update(xhat, u, y, pe) -> mem``,
+        ``initial(y0, pe) -> mem0``."""
+        est = self.estimator
+        pe = est.params.sym
+        y, mem = ca.SX.sym("y", self.ny), ca.SX.sym("mem", self.nmem)
+        xhat, u = ca.SX.sym("xhat", self.n), ca.SX.sym("u", self.m)
+        return (
+            ca.Function("correct", [y, mem, pe], [est.correct(y, mem)], ["y", "mem", "p"], ["xhat"]),
+            ca.Function("update", [xhat, u, y, pe], [est.update(xhat, u, y)], ["xhat", "u", "y", "p"], ["mem"]),
+            ca.Function("initial", [y, pe], [est.initial(y)], ["y0", "p"], ["mem0"]),
+        )
