@@ -432,8 +432,12 @@ def _validate_sensing(d: Design, nx: int) -> None:
     """``[sensing]`` and ``[estimator]``: counts, noise and delay in range, poles inside the unit circle."""
     se, es, ts = d.sensing, d.estimator, d.simulation.ts
     for key in ("motor_cpr", "load_cpr"):
-        _need(getattr(se, key) >= 0, d, f"sensing.{key}", f"must be >= 0 (counts per revolution; 0 = exact), got "
-              f"{getattr(se, key)}")
+        _need(
+            getattr(se, key) >= 0,
+            d,
+            f"sensing.{key}",
+            f"must be >= 0 (counts per revolution; 0 = exact), got {getattr(se, key)}",
+        )
     _need(len(se.noise) in (1, 2), d, "sensing.noise", "expected one standard deviation (rad) or [motor, load]")
     _need(min(se.noise) >= 0, d, "sensing.noise", f"standard deviations must be >= 0 (rad), got {list(se.noise)}")
     _need(se.delay in (0, 1), d, "sensing.delay", f"must be 0 or 1 (whole samples), got {se.delay}")
@@ -466,9 +470,7 @@ def _validate_sensing(d: Design, nx: int) -> None:
         )
     if es.kind == "observer" and es.gain == "place" and es.poles:
         _need(len(es.poles) == nx, d, "estimator.poles", f"expected {nx} poles (one per state), got {len(es.poles)}")
-        _need(
-            len(es.poles_im) in (0, nx), d, "estimator.poles_im", f"expected {nx} imaginary parts or none"
-        )
+        _need(len(es.poles_im) in (0, nx), d, "estimator.poles_im", f"expected {nx} imaginary parts or none")
         im = es.poles_im or (0.0,) * nx
         big = [abs(complex(a, b)) for a, b in zip(es.poles, im, strict=True)]
         _need(

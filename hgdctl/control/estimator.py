@@ -129,7 +129,9 @@ class Estimator:
         if spec.kind not in ESTIMATOR_KINDS[1:]:
             raise DesignError(source, "estimator.kind", f"{spec.kind!r}: an estimator is 'difference' or 'observer'")
         if not controller.ts > 0:
-            raise DesignError(source, "estimator.kind", "an estimator needs a sampled-data controller (simulation.ts > 0)")
+            raise DesignError(
+                source, "estimator.kind", "an estimator needs a sampled-data controller (simulation.ts > 0)"
+            )
         self.spec = spec
         self.kind = spec.kind
         self.n, self.ts = controller.n, controller.ts
@@ -179,7 +181,9 @@ class Estimator:
                 try:
                     L = observer_gain(Ad, self.C, "kalman", process_cov=Qn, measurement_cov=measurement_cov)
                 except Exception as exc:  # noqa: BLE001 - the Riccati solver's reason is the message
-                    raise DesignError(source, "estimator.process_noise", f"no steady-state Kalman gain: {exc}") from None
+                    raise DesignError(
+                        source, "estimator.process_noise", f"no steady-state Kalman gain: {exc}"
+                    ) from None
             self.L = L
             self.M = np.linalg.solve(Ad, L)  # filter gain: x_hat = x_pred + M (y - C x_pred)
             self._M = ps.add("M", self.M)  # matrices keep their shape (stored column by column)

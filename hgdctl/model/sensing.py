@@ -92,7 +92,7 @@ class Sensing:
 
     @property
     def covariance(self) -> np.ndarray:
-        """The measurement's covariance per sample: noise^2 + count^2 / 12 (uniform rounding) on the diagonal (rad^2)."""
+        """The measurement covariance per sample: noise^2 + count^2 / 12 (rounding) on the diagonal (rad^2)."""
         return np.diag([s**2 + c**2 / 12.0 for s, c in zip(self.noise, self.steps, strict=True)])
 
     def measure(self, x: ca.SX, v: ca.SX) -> ca.SX:
@@ -119,6 +119,6 @@ class Sensing:
         return np.array(ca.Function("y0", [x, v], [self.measure(x, v)])(x0, v0), dtype=float).ravel()
 
     def noise_sequence(self, samples: int, seed: int | None = None) -> np.ndarray:
-        """The noise of ``samples`` samples, (samples, ny) rad: Gaussian, per encoder, from ``seed`` (default the spec's)."""
+        """The noise of ``samples`` samples, (samples, ny) rad: Gaussian per encoder, from ``seed``."""
         rng = np.random.default_rng(self.spec.seed if seed is None else seed)
         return rng.standard_normal((samples, self.ny)) * np.asarray(self.noise, dtype=float)

@@ -579,7 +579,12 @@ class ClosedLoop:
         return self._result(W[:n], L[:n], h, status), samples, rc.value
 
     def run_external_y(
-        self, ctrl: int, ctx: int, z0: float = 0.0, p: np.ndarray | None = None, x0: np.ndarray | None = None,
+        self,
+        ctrl: int,
+        ctx: int,
+        z0: float = 0.0,
+        p: np.ndarray | None = None,
+        x0: np.ndarray | None = None,
         noise_seed: int | None = None,
     ) -> tuple[SimResult, int, int]:
         """Run the sampled-data loop with encoders and a C controller that reads the measurement.
@@ -589,9 +594,10 @@ class ClosedLoop:
         initialised from the first measurement (`first_measurement`); the encoders, noise (``noise_seed``),
         delay, plant and RK4 driver are those of ``run(method="rk4")``. Returns as `run_external`.
         """
-        sim = self.simulation
         if self.measured is None or self.sensing is None:
-            raise SimulationError(f"{self.source}: estimator.kind: a measurement controller needs sensing and an estimator")
+            raise SimulationError(
+                f"{self.source}: estimator.kind: a measurement controller needs sensing and an estimator"
+            )
         p = np.ascontiguousarray(self.parameters if p is None else p, dtype=float)
         x0 = self._x0(x0)
         h, n_log, m, n_sub = self.timing()
