@@ -19,8 +19,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     add_design_arguments(p, many=True)
+    p.add_argument(
+        "--vary",
+        metavar="SECTION.KEY=V1,V2,...",
+        help="run every DESIGN once per value of one key (rows 'name key=V'), e.g. --vary "
+        "estimator.kind=state,difference,observer or --vary nominal.method=lqr,hinf",
+    )
     p.add_argument("--out", default="compare-out", metavar="DIR", help="output folder (default: %(default)s)")
     p.set_defaults(handler=run)
+
+
+def vary_values(text: str) -> tuple[str, list[str]]:
+    """Split ``section.key=V1,V2,...`` of ``--vary``; a malformed one raises with the fix."""
+    from hgdctl.core.errors import HgdctlError
+
+    key, sep, values = text.partition("=")
+    items = [v.strip() for v in values.split(",") if v.strip()] if sep else []
+    if not sep or "." not in key or not items:
+        raise HgdctlError(f"--vary {text!r}: expected SECTION.KEY=V1,V2,... e.g. --vary estimator.kind=state,observer")
+    return key.strip(), items
 
 
 def run(args: argparse.Namespace) -> int:
@@ -31,7 +48,16 @@ def run(args: argparse.Namespace) -> int:
 
     declare(args.out, "--out", folder=True)
     designs = [load_design(path, args.overrides) for path in args.design]  # validate all before running
-    comp = compare(designs)
+    labels = None
+    if args.vary:
+        key, values = vary_values(args.vary)
+        variants = [
+            (d.replace([f"{key}={v}"], source="--vary"), f"{d.name} {key.split('.')[-1]}={v}")
+            for d in designs
+            for v in values
+        ]
+        designs, labels = [d for d, _ in variants], [lb for _, lb in variants]
+    comp = compare(designs, labels)
     print(comp.table())
     for path in comp.write(args.out):
         print(f"wrote {path}")

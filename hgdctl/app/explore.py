@@ -295,9 +295,34 @@ class Comparison:
         return {k: v.metrics for k, v in self.items.items()}
 
     def table(self) -> str:
-        """Return the metrics as a Markdown table (conventions in the header)."""
+        """Return the metrics as a Markdown table (conventions in the header), then the estimation errors if any."""
         log = {v.metrics.log_period for v in self.items.values()}
-        return format_table(self.metrics, log_period=log.pop() if len(log) == 1 else None)
+        text = format_table(self.metrics, log_period=log.pop() if len(log) == 1 else None)
+        return text + self.estimation_table()
+
+    def estimation_table(self) -> str:
+        """Max |x_i - x_hat_i| over the logged samples per state (Markdown), or '' when no run has an estimator."""
+        rows = {k: v for k, v in self.items.items() if v.result.xhat is not None}
+        if not rows:
+            return ""
+        any_item = next(iter(rows.values()))
+        names = any_item.design.plant.states
+        units = ("rad", "rad/s", "rad", "rad/s", "A")
+        head = " | ".join(f"{nm} ({u})" for nm, u in zip(names, units, strict=False))
+        lines = [
+            "",
+            "",
+            "_estimation error: max |x - x̂| over the logged samples (estimator.kind; exact-state rows omitted)_",
+            "",
+            f"| design | estimator | {head} |",
+            "|---|---|" + "---|" * len(names),
+        ]
+        for label, v in rows.items():
+            err = v.result.estimation_error
+            assert err is not None
+            vals = " | ".join(f"{float(np.max(np.abs(e))):.4g}" for e in err)
+            lines.append(f"| {label} | {v.design.estimator.kind} | {vals} |")
+        return "\n".join(lines)
 
     def to_json(self) -> dict[str, Any]:
         """Return the metrics rows as plain data (the ``compare.json`` payload)."""
@@ -353,9 +378,18 @@ class Comparison:
         for sig in ("e", "u", "s"):
             written.append(plotting.plot_overlay(runs, out / f"{sig}.png", (sig,), None, figs))
         written.append(plotting.plot_poles({k: v.eigenvalues for k, v in self.items.items()}, out / "poles.png"))
+        if any(r.xhat is not None for r in runs.values()):
+            names = next(iter(self.items.values())).design.plant.states
+            written.append(plotting.save(plotting.estimation_figure(runs, names), out / "estimate.png"))
         return written
 
 
-def compare(designs: Iterable[Design]) -> Comparison:
-    """Simulate each design as it stands (as `hgdctl simulate` does) and put them side by side."""
-    return Comparison(explore(d) for d in designs)
+def compare(designs: Iterable[Design], labels: Iterable[str] | None = None) -> Comparison:
+    """Simulate each design as it stands (as `hgdctl simulate` does) and put them side by side (``labels``: row names)."""
+    items = [explore(d) for d in designs]
+    if labels is not None:
+        items = [
+            dataclasses.replace(it, label=lb, result=dataclasses.replace(it.result, name=lb))
+            for it, lb in zip(items, labels, strict=True)
+        ]
+    return Comparison(items)

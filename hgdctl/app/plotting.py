@@ -146,6 +146,32 @@ def plot_overlay(
     return save(overlay_figure(results, signals, title, figure_numbers), path)
 
 
+def estimation_figure(
+    results: Mapping[str, SimResult], names: Sequence[str] = (), title: str | None = None
+) -> Figure:
+    """Return the estimation error x - x_hat of each state, one axis per state, every run with an estimate overlaid."""
+    runs = {k: r for k, r in results.items() if r.xhat is not None}
+    n = next(iter(runs.values())).states.shape[0] if runs else 0
+    if not n:
+        raise ValueError("no run has an estimate (estimator.kind = 'state' reads the exact state)")
+    with matplotlib.rc_context(STYLE):
+        fig, axes = figure_grid(n, height=1.6)
+        for k, ax in enumerate(axes):
+            for i, (name, r) in enumerate(runs.items()):
+                err = r.estimation_error
+                assert err is not None
+                ax.plot(r.time, err[k], label=name, **line_style(i))
+            nm = names[k] if k < len(names) else f"x{k + 1}"
+            ax.set_ylabel(f"{nm} error")
+            if k == 0:
+                ax.legend(loc="best", frameon=False)
+        axes[-1].set_xlabel(TIME_LABEL)
+        for ax in axes[:-1]:
+            ax.sharex(axes[-1])
+        fig.suptitle(title or "Estimation error x - x̂ (state units)", fontsize=STYLE["axes.titlesize"] + 1)
+        return fig
+
+
 def plot_run(result, path: str | Path, title: str | None = None) -> Path:  # noqa: ANN001 - SimResult
     """Write e, u and s of one `SimResult` against time as PNG (``hgdctl simulate --plot``)."""
     name = result.name or "run"

@@ -74,6 +74,8 @@ class Sample:
     x0: tuple[float, ...]
     dphi: np.ndarray
     row_scale: tuple[float, ...] = ()
+    noise_seed: int = 0
+    """Seed of the encoders' noise of this run (a design with sensing; drawn last, reproducible from the run)."""
 
 
 def draw(setup: Campaign, seed: int, index: int) -> Sample:
@@ -94,8 +96,11 @@ def draw(setup: Campaign, seed: int, index: int) -> Sample:
     rows = (1.0,) * nx
     if mc.row_scale:  # drawn last, so the other draws do not depend on it
         rows = tuple(float(rng.uniform(mc.row_scale[2 * i], mc.row_scale[2 * i + 1])) for i in range(nx))
+    noise_seed = int(rng.integers(0, 2**63 - 1))  # drawn last: every other draw is as before
     drawn = dict(zip(DRAWN, values, strict=True))
-    return Sample(index=index, **drawn, x0=tuple(float(v) for v in x0), dphi=dphi, row_scale=rows)
+    return Sample(
+        index=index, **drawn, x0=tuple(float(v) for v in x0), dphi=dphi, row_scale=rows, noise_seed=noise_seed
+    )
 
 
 # -- running (in any process) --------------------------------------------------------------------
@@ -123,7 +128,14 @@ def run_sample(cl: Any, sample: Sample) -> dict[str, Any]:
             "uncertainty_rows": np.array(sample.row_scale),
         }
     )
-    result = cl.run(p=p, x0=np.array(sample.x0), disturbance=sample.dphi, warn=False)
+    sensed = getattr(cl, "measured", None) is not None
+    result = cl.run(
+        p=p,
+        x0=np.array(sample.x0),
+        disturbance=sample.dphi,
+        warn=False,
+        **({"noise_seed": sample.noise_seed} if sensed else {}),
+    )
     row: dict[str, Any] = {"index": sample.index}
     row.update({key: getattr(sample, key) for key in DRAWN})
     states = tuple(cl.plant.state_names)

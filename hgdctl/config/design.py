@@ -442,14 +442,7 @@ def _validate_sensing(d: Design, nx: int) -> None:
     _need(min(se.noise) >= 0, d, "sensing.noise", f"standard deviations must be >= 0 (rad), got {list(se.noise)}")
     _need(se.delay in (0, 1), d, "sensing.delay", f"must be 0 or 1 (whole samples), got {se.delay}")
     _need(se.seed >= 0, d, "sensing.seed", f"must be a non-negative integer, got {se.seed}")
-    if es.kind == "state":
-        _need(
-            se.exact,
-            d,
-            "sensing",
-            "the encoders are read by an estimator; estimator.kind = 'state' reads the exact state: set "
-            "estimator.kind to 'difference' or 'observer'",
-        )
+    if es.kind == "state":  # the exact state: [sensing] is not read (so one file compares estimators)
         return
     _need(
         ts > 0,

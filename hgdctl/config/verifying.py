@@ -10,7 +10,9 @@ from hgdctl.analysis.spec import SAFETY
 from hgdctl.analysis.verify import ZETA_FLOOR, Region, VerifyError, VerifyReport, verify_loop
 from hgdctl.config.build import closed_loop, simulate
 from hgdctl.config.design import Design
+from hgdctl.control.estimator import Estimator
 from hgdctl.core.errors import DesignError, HgdctlError
+from hgdctl.model.sensing import Sensing
 
 
 def region_of(design: Design) -> Region:
@@ -90,6 +92,8 @@ def verify(design: Design) -> VerifyReport:
             "plant.u_max > 0: the limit is not an uncertainty of the form (15); condition (U) gives the region "
             "where the command stays within it, so that the analysis applies"
         )
+    if cl.measured is not None and cl.sensing is not None:
+        notes.append(measurement_note(cl.measured.estimator, cl.sensing))
     rep = verify_loop(
         cl.plant,
         cl.controller,
@@ -106,6 +110,22 @@ def verify(design: Design) -> VerifyReport:
     import dataclasses
 
     return dataclasses.replace(rep, elapsed=time.perf_counter() - t0)
+
+
+def measurement_note(estimator: Estimator, sensing: Sensing) -> str:
+    """What the conditions assume about the state, and the estimator's error bound from rounding (one line)."""
+    bound = estimator.rounding_bound(sensing.steps)
+    counts = ", ".join(f"{c} counts/rev" if c else "exact" for c in sensing.spec.counts[: sensing.ny])
+    text = (
+        f"every condition (A1-A3, (31), (33)-(36), U) assumes the controller reads the exact state x; this design "
+        f"reads encoders ({counts}; noise {', '.join(f'{v:g}' for v in sensing.noise)} rad; delay "
+        f"{sensing.delay} sample) through the {estimator.kind!r} estimator: |x - x_hat| <= "
+        f"[{', '.join(f'{v:.3g}' for v in bound)}] per state from the encoders' rounding alone (nominal linear model; "
+        "noise, delay, friction and uncertainty not included"
+    )
+    if estimator.kind == "difference":
+        text += "; the velocity filter's lag under motion adds to it"
+    return text + ")"
 
 
 def suggest(design: Design, safety: float = SAFETY, report: VerifyReport | None = None) -> Design:

@@ -208,6 +208,38 @@ class Estimator:
         """Ad - L C: the prediction error's transition (observer), whose eigenvalues are the poles."""
         return self.Ad - self.L @ self.C
 
+    def rounding_bound(self, steps: tuple[float, ...], terms: int = 100000) -> np.ndarray:
+        """A certified bound on |x - x_hat| per state from the encoders' rounding alone (|w_i| <= c_i / 2).
+
+        Holds on the nominal linear model (Ad, Bd) without noise, delay, friction or uncertainty, which it
+        leaves out. Observer: x - x_hat = (I - M C) e - M w with the prediction error e+ = F e - L w,
+        F = Ad - L C, so sup |x - x_hat| <= sum_j |(I - M C) F^j L| w + |M| w (the l1 norm of the impulse
+        response; the tail after the sum is bounded by the geometric decay of ||F^j||). Difference:
+        positions c / 2, velocities c / Ts (a difference of two roundings through a unity-gain low-pass).
+        """
+        w = np.asarray(steps, dtype=float) / 2.0
+        if self.kind == "difference":
+            out = np.zeros(self.n)
+            for i, k in enumerate(self.measured):
+                out[k] = w[i]
+                out[self.velocity[i]] = 2.0 * w[i] / self.ts
+            return out
+        F, L, M = self.error_matrix, self.L, self.M
+        G = np.eye(self.n) - M @ self.C
+        total, Fj, S = np.abs(M) @ w, np.eye(self.n), 0.0
+        for _ in range(terms):
+            total = total + np.abs(G @ Fj @ L) @ w
+            S += np.linalg.norm(Fj, np.inf)
+            Fj = F @ Fj
+            if np.linalg.norm(Fj, np.inf) < 1e-9:
+                break
+        # The tail j >= J: F^(mJ + i) = (F^J)^m F^i, so sum_j ||F^j|| <= q / (1 - q) S with q = ||F^J||_inf.
+        q = float(np.linalg.norm(Fj, np.inf))
+        if not q < 1:
+            return np.full(self.n, math.inf)
+        tail = np.linalg.norm(G, np.inf) * np.linalg.norm(L, np.inf) * float(np.max(w)) * q / (1.0 - q) * S
+        return total + tail
+
     # -- symbolic pieces -----------------------------------------------------------------------
     def correct(self, y: ca.SX, mem: ca.SX) -> ca.SX:
         """The estimate x_hat at this sample from the measurement y and the memory."""
