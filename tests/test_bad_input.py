@@ -401,6 +401,81 @@ CASES = [
         "compare-out-proc", ("compare", *D, "--out", UNWRITABLE), ("--out: /proc/hgdctl-test: cannot write in /proc",)
     ),
     Case("compare-bad-second", ("compare", *D, "missing.toml"), ("missing.toml: no such design file",)),
+    Case("compare-vary-form", ("compare", *D, "--vary", "nonsense"), ("--vary: 'nonsense' is not SECTION.KEY=V1",)),
+    Case("compare-vary-key", ("compare", *D, "--vary", "sensing.foo=1,2"), ("--vary: sensing.foo: unknown key",)),
+    # -- sensing and estimator (a sampled-data design reading encoders) -------------------------------------
+    Case(
+        "sensing-cpr",
+        ("simulate", "drive-48v-encoders", "--set", "sensing.motor_cpr=-4096"),
+        ("--set: sensing.motor_cpr: must be >= 0 (counts per revolution; 0 = exact)",),
+    ),
+    Case(
+        "sensing-cpr-float",
+        ("simulate", "drive-48v-encoders", "--set", "sensing.load_cpr=1.5"),
+        ("--set: sensing.load_cpr: expected an integer, got 1.5",),
+    ),
+    Case(
+        "sensing-noise",
+        ("simulate", "drive-48v-encoders", "--set", "sensing.noise=[1e-6, -1e-6]"),
+        ("--set: sensing.noise: standard deviations must be >= 0 (rad)",),
+    ),
+    Case(
+        "sensing-delay",
+        ("simulate", "drive-48v-encoders", "--set", "sensing.delay=2"),
+        ("--set: sensing.delay: must be 0 or 1 (whole samples), got 2",),
+    ),
+    Case(
+        "estimator-kind",
+        ("simulate", "drive-48v-encoders", "--set", "estimator.kind=luenberger"),
+        ("--set: estimator.kind: 'luenberger' is not one of state, difference, observer",),
+    ),
+    Case(
+        "estimator-poles-outside",
+        ("simulate", "drive-48v-encoders", "--set", "estimator.poles=[0.5, 0.6, 0.7, 1.01]"),
+        ("--set: estimator.poles: discrete observer poles must lie inside the unit circle; |z| reaches 1.01",),
+    ),
+    Case(
+        "estimator-poles-count",
+        ("simulate", "drive-48v-encoders", "--set", "estimator.poles=[0.5, 0.6]"),
+        ("--set: estimator.poles: expected 4 poles (one per state), got 2",),
+    ),
+    Case(
+        "estimator-continuous",
+        ("simulate", "drive-48v-encoders", "--set", "simulation.ts=0"),
+        ("--set: estimator.kind: 'observer' reads encoders every sample; set simulation.ts > 0",),
+    ),
+    Case(
+        "estimator-kalman-q",
+        ("simulate", "drive-48v-encoders", "--set", "estimator.gain=kalman"),
+        ("--set: estimator.process_noise: gain = 'kalman' needs 4 non-negative standard deviations",),
+    ),
+    Case(
+        "estimator-kalman-r",
+        (
+            "simulate",
+            "drive-48v-encoders",
+            "--set",
+            "estimator.gain=kalman",
+            "--set",
+            "estimator.process_noise=[0, 1, 0, 1]",
+            "--set",
+            "sensing.motor_cpr=0",
+            "--set",
+            "sensing.load_cpr=0",
+        ),
+        ("--set: sensing.noise: gain = 'kalman' needs a measurement covariance > 0",),
+    ),
+    Case(
+        "estimator-difference-5",
+        (
+            "simulate",
+            "drive-48v-encoders",
+            *("--set", "estimator.kind=difference", "--set", "plant.inductance=1e-3"),
+            *("--set", "nominal.Q=[1, 1, 1e8, 1e4, 1]", "--set", "simulation.x0=[0, 0, 1e-3, 0, 0]"),
+            *("--set", "montecarlo.x0_spread=[]"),
+        ),
+        ("estimator.kind: 'difference' estimates positions and their velocities only",),
+    ),
     Case(
         "reproduce-out-file",
         ("reproduce", "--out", "f.txt"),

@@ -36,7 +36,9 @@ def vary_values(text: str) -> tuple[str, list[str]]:
     key, sep, values = text.partition("=")
     items = [v.strip() for v in values.split(",") if v.strip()] if sep else []
     if not sep or "." not in key or not items:
-        raise HgdctlError(f"--vary {text!r}: expected SECTION.KEY=V1,V2,... e.g. --vary estimator.kind=state,observer")
+        raise HgdctlError(
+            f"--vary: {text!r} is not SECTION.KEY=V1,V2,...; e.g. --vary estimator.kind=state,difference,observer"
+        )
     return key.strip(), items
 
 

@@ -49,11 +49,18 @@ def payload(design, result, m) -> dict:  # noqa: ANN001 - Design, SimResult, Met
         out.update(accepted=result.stats.accepted, rejected=result.stats.rejected, min_step=result.stats.min_step)
     if result.failure_state is not None:
         out.update(failure_time=result.failure_time, failure_state=[float(v) for v in result.failure_state])
+    if result.xhat is not None:  # the largest estimation error per state over the logged samples
+        out.update(
+            estimator=design.estimator.kind,
+            max_abs_estimation_error=[float(abs(e).max()) for e in result.estimation_error],
+        )
     return out
 
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, print the metrics table, write the requested files; exit 0 when the run is ok."""
+    import numpy as np
+
     from hgdctl.config.build import simulate
     from hgdctl.config.design import load_design
     from hgdctl.core.output import atomic_write, declare, json_text
@@ -75,6 +82,11 @@ def run(args: argparse.Namespace) -> int:
             f"; saturated {m.saturated_fraction:.0%} of the horizon (the amplifier limit, not the law, shapes the "
             f"response: the command peaks at {m.max_abs_u_cmd:.4g} V)"
         )
+    if result.xhat is not None:
+        err = result.estimation_error
+        assert err is not None
+        worst = ", ".join(f"{float(np.max(np.abs(e))):.3g}" for e in err)
+        status += f"; {design.estimator.kind} estimator on encoders, max |x - x_hat| = [{worst}]"
     print(status)
     if result.failure_state is not None:
         state = ", ".join(f"{v:.3g}" for v in result.failure_state)

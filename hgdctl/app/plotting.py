@@ -146,9 +146,7 @@ def plot_overlay(
     return save(overlay_figure(results, signals, title, figure_numbers), path)
 
 
-def estimation_figure(
-    results: Mapping[str, SimResult], names: Sequence[str] = (), title: str | None = None
-) -> Figure:
+def estimation_figure(results: Mapping[str, SimResult], names: Sequence[str] = (), title: str | None = None) -> Figure:
     """Return the estimation error x - x_hat of each state, one axis per state, every run with an estimate overlaid."""
     runs = {k: r for k, r in results.items() if r.xhat is not None}
     n = next(iter(runs.values())).states.shape[0] if runs else 0

@@ -461,6 +461,22 @@ def _validate_sensing(d: Design, nx: int) -> None:
             f"{es.cutoff:g} Hz is not below the Nyquist frequency {0.5 / ts:g} Hz",
             ("simulation.ts",),
         )
+    if es.kind == "observer" and es.gain == "kalman":
+        _need(
+            len(es.process_noise) == nx and min(es.process_noise) >= 0 and max(es.process_noise) > 0,
+            d,
+            "estimator.process_noise",
+            f"gain = 'kalman' needs {nx} non-negative standard deviations of the process noise per sample (state "
+            "units), not all 0",
+            ("estimator.gain",),
+        )
+        _need(
+            any(se.noise) or se.motor_cpr > 0 or se.load_cpr > 0,
+            d,
+            "sensing.noise",
+            "gain = 'kalman' needs a measurement covariance > 0: set sensing.noise (rad) or the encoder counts",
+            ("estimator.gain",),
+        )
     if es.kind == "observer" and es.gain == "place" and es.poles:
         _need(len(es.poles) == nx, d, "estimator.poles", f"expected {nx} poles (one per state), got {len(es.poles)}")
         _need(len(es.poles_im) in (0, nx), d, "estimator.poles_im", f"expected {nx} imaginary parts or none")

@@ -95,7 +95,19 @@ def observer_gain(
     import control
 
     if gain == "place":
-        return np.asarray(control.place(Ad.T, C.T, poles), dtype=float).T
+        import warnings
+
+        import scipy.signal
+
+        with warnings.catch_warnings():  # YT's robustness iteration may stop early: the placement itself is checked
+            warnings.simplefilter("ignore", UserWarning)
+            res = scipy.signal.place_poles(Ad.T, C.T, poles, method="YT", maxiter=100)
+        L = np.asarray(res.gain_matrix, dtype=float).T
+        got = np.sort_complex(np.linalg.eigvals(Ad - L @ C))
+        want = np.sort_complex(np.asarray(poles, dtype=complex))
+        if not np.allclose(got, want, rtol=0, atol=1e-6):
+            raise ValueError(f"the poles placed are {got.tolist()}, not {want.tolist()}")
+        return L
     L, _, _ = control.dlqe(Ad, np.eye(Ad.shape[0]), C, process_cov, measurement_cov)
     return np.asarray(L, dtype=float)
 
