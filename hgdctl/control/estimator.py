@@ -241,7 +241,7 @@ class Estimator:
         total, Fj, S = np.abs(M) @ w, np.eye(self.n), 0.0
         for _ in range(terms):
             total = total + np.abs(G @ Fj @ L) @ w
-            S += np.linalg.norm(Fj, np.inf)
+            S += float(np.linalg.norm(Fj, np.inf))
             Fj = F @ Fj
             if np.linalg.norm(Fj, np.inf) < 1e-9:
                 break
