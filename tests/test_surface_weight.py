@@ -91,7 +91,9 @@ def test_bad_weight_is_one_line_exit_2(override: str, message: str, capsys) -> N
 
 def test_weighted_conditions_on_the_hand_two_state_case() -> None:
     """(36) gains ||P||, (31) reads P g; the rest is P-free: against the identity check and a dense grid."""
-    from hgdctl.analysis.verify import Bound, Gains, Model, check
+    from verify_closed_forms import check
+
+    from hgdctl.analysis.verify import Bound, Gains, Model
 
     A, g, K = np.array([[0.0, 1.0], [-2.0, -3.0]]), np.array([0.0, 1.0]), np.array([3.0, 4.0])
     model = Model(A=A, g=g, dA=0.1 * A, dg=0.05 * g, K=K, xi0=Bound(0.5, "given"))

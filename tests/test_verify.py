@@ -10,8 +10,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from verify_closed_forms import check
 
-from hgdctl.analysis.verify import CONDITION_IDS, Bound, Gains, Model, check
+from hgdctl.analysis.verify import CONDITION_IDS, Bound, Gains, Model
 from hgdctl.app.cli import main
 from hgdctl.config.build import closed_loop
 from hgdctl.config.design import load_design

@@ -29,6 +29,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from hgdctl.analysis import conditions as C
+from hgdctl.analysis import worstcase as W
+from hgdctl.analysis.conditions import SurfaceExpressions
 from hgdctl.control.controller import Controller
 from hgdctl.control.laws import Qismc
 from hgdctl.core.errors import HgdctlError
@@ -164,17 +167,6 @@ class Gains:
     epsilon2: float
 
 
-def _poly_max(coeffs: list[float], R: float) -> tuple[float, float]:
-    """Return (max, argmax) of the polynomial sum c_k r^k over [0, R], from its critical points."""
-    p = np.polynomial.Polynomial(coeffs)
-    cands = [0.0, R]
-    if len(coeffs) > 2:
-        cands += [float(c.real) for c in p.deriv().roots() if abs(float(c.imag)) < 1e-12 and 0.0 < float(c.real) < R]
-    vals = [float(p(c)) for c in cands]
-    i = int(np.argmax(vals))
-    return vals[i], cands[i]
-
-
 def bounds_of(model: Model) -> Bounds:
     """Return the bounds of Assumptions 1-3 from the model's linear pieces and its xi0."""
     beta0 = 0.0
@@ -213,24 +205,17 @@ def _gamma_extremes(g: np.ndarray, dg: np.ndarray, k: Gains, R: float) -> tuple[
     return lo[0], lo[1], hi[0], hi[1]
 
 
-def check(model: Model, gains: Gains, R: float, P: np.ndarray | None = None) -> tuple[Bounds, list[Condition]]:
-    """Return the bounds and every condition of the paper over ||x|| <= R, in closed form.
+def assumptions(model: Model, gains: Gains, R: float) -> tuple[Bounds, list[Condition]]:
+    """Return the bounds and Assumptions 1-3 and (34) over ||x|| <= R: exact linear algebra on the model's pieces.
 
-    Pure numbers: usable for any nominal (A, g) with bounded mismatched uncertainty. With a surface
-    weight P (s = 1/2 x'P x - z), ds/dt = x'P (Delta f + Delta g u0) + (b + x'P Delta g) u1 with
-    b = sigma + zeta0 ||x|| + zeta1 ||x||^2 + |x'P g|: the uncertainty bracket of (36) gains the factor
-    ||P||_2 (|x'P v| <= ||P|| ||x|| ||v||), and Gamma of (31) reads x'P g, x'P Delta g in place of
-    x'g, x'Delta g; (33)-(35) and Assumptions 1-3 do not involve P (README, Gain verification).
+    Pure numbers, for any nominal (A, g) with bounded mismatched uncertainty; the surface does not enter them
+    (a weight P changes (31), (33)-(36) only, `surface_conditions`).
     """
-    pn = 1.0 if P is None else float(np.linalg.norm(P, 2))
-    g_s = model.g if P is None else P @ model.g
-    dg_s = model.dg if P is None else P @ model.dg
     b = bounds_of(model)
     k = gains
     xi0, xi1, beta0, beta1 = b.xi0.value, b.xi1.value, b.beta0.value, b.beta1.value
     dgn, gn = b.zeta0.value, float(np.linalg.norm(model.g))
     out: list[Condition] = []
-
     # A1: ||Delta f|| <= xi1 ||x|| + xi0 <= ||f||. min ||A x|| on ||x|| = r is s_min(A) r (exact).
     smin = float(np.linalg.svd(model.A, compute_uv=False)[-1])
     slope = smin - xi1
@@ -301,10 +286,31 @@ def check(model: Model, gains: Gains, R: float, P: np.ndarray | None = None) -> 
         )
     )
 
-    # (33), (35): gain >= epsilon (sigma + zeta0 r + zeta1 r^2) / sigma; (36): eta1 >= (sigma delta)^-1 [...].
-    quad = [k.sigma, k.zeta0, k.zeta1]
+    return b, out
+
+
+def surface_conditions(
+    e: SurfaceExpressions, b: Bounds, k: Gains, R: float, source: str = "<model>"
+) -> list[Condition]:
+    """(33), (35), (36) and (31) over ||x|| <= R, from the law's own SX (`hgdctl.analysis.conditions`).
+
+    Each worst case is a certified bracket [lo, hi] (`hgdctl.analysis.worstcase`); the verdict takes the
+    conservative end (hi of a needed gain, the outer ends of Gamma), the worst-case point is where the lower end
+    is attained. (36)'s factor ||grad s|| / ||x|| is the closed form ||H||_2 of the surface's Hessian.
+    """
+    out: list[Condition] = []
+    try:
+        b33 = W.maximize(e.b0 / e.sigma, e.x, R)
+        h_norm = float(np.linalg.norm(e.hessian, 2))
+        top = np.linalg.svd(e.hessian)[2][0]
+        b36 = W.maximize(
+            C.need_36(e, b.xi0.value, b.xi1.value, k.zeta0, k.zeta1, b.beta0.value, b.beta1.value), e.x, R, along=top
+        )
+    except W.Unreducible as exc:
+        raise VerifyError(f"{source}: verify: no certified worst case of the law's conditions ({exc})") from None
+    how = "certified from the law's SX (b0 = b - |ds/dx g|): " + b33.method
     for cid, name, eps, gain in (("33", "lambda0", k.epsilon1, k.lambda0), ("35", "eta0", k.epsilon2, k.eta0)):
-        need, r_n = _poly_max([eps * c / k.sigma for c in quad], R)
+        need, r_n = eps * b33.hi, float(np.linalg.norm(b33.x_lo))
         out.append(
             Condition(
                 cid,
@@ -312,10 +318,10 @@ def check(model: Model, gains: Gains, R: float, P: np.ndarray | None = None) -> 
                 gain - need,
                 {"norm_x": r_n},
                 {name: need},
-                "exact: maximum of a polynomial in ||x|| over [0, R] at its critical points",
+                how + f"; bracket [{eps * b33.lo:.10g}, {need:.10g}]",
                 f"{name} >= epsilon (zeta1 ||x||^2 + zeta0 ||x|| + sigma) / sigma: {name} = {gain:g}, "
                 f"needs {need:.6g} at ||x|| = {r_n:.6g}",
-                {name: gain, f"{name}_min": need},
+                {name: gain, f"{name}_min": need, f"{name}_min_lo": eps * b33.lo},
             )
         )
     out.append(
@@ -329,11 +335,8 @@ def check(model: Model, gains: Gains, R: float, P: np.ndarray | None = None) -> 
             f"lambda1 >= 0: lambda1 = {k.lambda1:g}",
         )
     )
-    bracket = np.polynomial.Polynomial(
-        [xi0 + k.zeta0 * beta0, xi1 + k.zeta0 * beta1 + k.zeta1 * beta0, k.zeta1 * beta1]
-    )
-    rhs = np.polynomial.Polynomial([c / k.sigma for c in quad]) * bracket * pn
-    need36, r36 = _poly_max(list(rhs.coef), R)
+    need36, r36 = h_norm * b36.hi, float(np.linalg.norm(b36.x_lo))
+    weighted = not np.array_equal(e.hessian, np.eye(len(e.hessian)))
     out.append(
         Condition(
             "36",
@@ -341,16 +344,21 @@ def check(model: Model, gains: Gains, R: float, P: np.ndarray | None = None) -> 
             k.eta1 - need36,
             {"norm_x": r36},
             {"eta1": need36},
-            "exact: maximum of a polynomial in ||x|| over [0, R] at its critical points, with the bounds above",
+            "certified from the law's SX, ||ds/dx|| / ||x|| <= ||d2s/dx2||_2 (closed form): "
+            + b36.method
+            + f"; bracket [{h_norm * b36.lo:.10g}, {need36:.10g}]",
             "eta1 >= (sigma delta)^-1 [xi0 + zeta0 beta0 + (xi1 + zeta0 beta1 + zeta1 beta0) ||x|| + zeta1 beta1 "
             "||x||^2]"
-            + (f" ||P|| (||P|| = {pn:.6g})" if P is not None else "")
+            + (f" ||P|| (||P|| = {h_norm:.6g})" if weighted else "")
             + f": eta1 = {k.eta1:g}, needs {need36:.6g} at ||x|| = {r36:.6g}",
-            {"eta1": k.eta1, "eta1_min": need36},
+            {"eta1": k.eta1, "eta1_min": need36, "eta1_min_lo": h_norm * b36.lo},
         )
     )
 
-    # (31): 0 < Gamma <= 1 with Gamma = (b - x'g) / (b + x'Delta g), (26).
+    # (31): 0 < Gamma <= 1, Gamma = (b - ds/dx g) / (b + ds/dx Delta g) (26). The closed form on the linear
+    # forms the law's SX gives (ds/dx g = (H g)'x, ds/dx Delta g = (H Delta g)'x, H from the SX).
+    lin = ca.Function("lin", [e.x], [ca.gradient(e.g_s, e.x), ca.gradient(e.dg_s, e.x)])
+    g_s, dg_s = (np.array(v, dtype=float).ravel() for v in lin(np.zeros(e.x.numel())))
     gmin, rmin, gmax, rmax = _gamma_extremes(g_s, dg_s, k, R)
     m31 = min(gmin, 1.0 - gmax)
     at = rmax if 1.0 - gmax <= gmin else rmin
@@ -362,17 +370,14 @@ def check(model: Model, gains: Gains, R: float, P: np.ndarray | None = None) -> 
             m31,
             {"norm_x": at, "x": xw},
             None,
-            "exact: Gamma of (26) at its extremes over ||x|| <= R (Delta g = c g)",
+            "exact: Gamma of (26) at its extremes over ||x|| <= R (Delta g = c g), on the linear forms "
+            "ds/dx g, ds/dx Delta g of the law's SX",
             f"0 < Gamma <= 1: Gamma in [{gmin:.6g}, {gmax:.6g}]; Gamma <= 1 means x'(g + Delta g) >= 0, which no "
             "gain of b(x) can give where x'g < 0 (the paper's (28) holds only for x'g >= 0)",
             {"gamma_min": gmin, "gamma_max": gmax},
         )
     )
-    out.sort(key=lambda c: CONDITION_IDS.index(c.id))
-    for c in out:
-        if not math.isfinite(c.margin):
-            raise VerifyError(f"condition ({c.id}): non-finite margin {c.margin}; reduce the region or check the gains")
-    return b, out
+    return out
 
 
 def command_condition(
@@ -533,15 +538,23 @@ def _verify(
     model = Model(A=A, g=g.ravel(), dA=dA, dg=dg.ravel(), K=K.ravel(), xi0=Bound(xi0_value, xi0_method))
     if not math.isfinite(model.xi0.value):
         raise VerifyError(f"{source}: verify: xi0 is not finite over ||x|| <= {region.radius:g}; reduce the region")
-    P = np.array(getattr(ctrl.law, "P", ())).reshape(n, n) if getattr(ctrl.law, "weighted", False) else None
-    bounds, conds = check(model, gains, region.radius, P)
+    try:
+        exprs = C.derive(plant, ctrl, source)
+    except C.ConditionError as exc:
+        raise VerifyError(str(exc)) from None
+    bounds, conds = assumptions(model, gains, region.radius)
+    conds += surface_conditions(exprs, bounds, gains, region.radius, source)
+    conds.sort(key=lambda c: CONDITION_IDS.index(c.id))
+    for c in conds:
+        if not math.isfinite(c.margin):
+            raise VerifyError(f"condition ({c.id}): non-finite margin {c.margin}; reduce the region or check the gains")
     if cond_u is not None:
         conds.append(cond_u)
     for b in asdict(bounds).values():
         if not math.isfinite(b["value"]):
             raise VerifyError(f"{source}: a bound is not finite ({b['method']}); reduce the region")
 
-    notes = [_confirm(plant, ctrl, region, bounds, conds, gains, samples, amplitude)]
+    notes = [_confirm(plant, ctrl, exprs, region, bounds, conds, samples, amplitude)]
     if region.kind == "box":
         notes.append(f"box region: the conditions are checked for ||x|| up to the box corner {region.radius:.6g}")
     notes += list(extra_notes) + limit_notes
@@ -566,10 +579,10 @@ def _verify(
 def _confirm(
     plant: PlantModel,
     ctrl: Controller,
+    expr: SurfaceExpressions,
     region: Region,
     bounds: Bounds,
     conds: list[Condition],
-    gains: Gains,
     count: int,
     amplitude: float,
 ) -> str:
@@ -587,29 +600,26 @@ def _confirm(
     if np.any(vals > bound * (1 + SOUNDNESS_RTOL) + 1e-300):
         i = int(np.argmax(vals - bound))
         raise VerifyError(f"internal: ||Delta f|| = {vals[i]:.6g} > bound {bound[i]:.6g} at x = {xs[:, i]}")
-    # Gamma of (26) with the controller's own b(x): no sample may exceed the closed-form extremes.
-    b = ctrl.terms.b
-    g, dg = (
-        np.array(v).ravel()
-        for v in ca.Function("gd", [plant.params.sym], [ca.jacobian(t.nominal, plant.u), t.delta_b])(
-            plant.params.values
-        )
-    )
-    xc = ctrl.x
-    law = ctrl.law
-    if getattr(law, "weighted", False):  # Gamma of the weighted surface reads P g, P Delta g
-        Pm = np.array(getattr(law, "P", ())).reshape(plant.n, plant.n)
-        g, dg = Pm @ g, Pm @ dg
-    gam = ca.Function("gamma", [xc, ctrl.params.sym], [(b - ca.dot(xc, g)) / (b + ca.dot(xc, dg))])
-    worst = next(c for c in conds if c.id == "31").worst_case.get("x")
+    # Gamma of (26) from the law's SX: no sample may leave the closed-form extremes.
+    c31 = next(c for c in conds if c.id == "31")
+    worst = c31.worst_case.get("x")
     pts = xs if worst is None else np.column_stack([xs, worst])
-    gv = np.array(gam.map(pts.shape[1])(pts, ctrl.params.values)).ravel()
-    lo, hi = _gamma_extremes(g, dg, gains, region.radius)[::2]
+    gv = np.array(ca.Function("gamma", [expr.x], [expr.gamma]).map(pts.shape[1])(pts)).ravel()
+    lo, hi = c31.quantities["gamma_min"], c31.quantities["gamma_max"]
     tol = SOUNDNESS_RTOL * max(1.0, hi)
     if gv.min() < lo - tol or gv.max() > hi + tol:
         raise VerifyError(f"internal: sampled Gamma in [{gv.min():.6g}, {gv.max():.6g}] outside [{lo:.6g}, {hi:.6g}]")
+    sdot = ""
+    if ctrl.amplifier is None:  # (38) along the nominal flow: ds/dt = b u1 with the law's own u
+        zs = rng.normal(size=count)
+        law = ctrl.law_function.map(count)
+        ucmd = np.array(law(xs, zs[None, :], ctrl.params.values)[4]).ravel()
+        res = C.sdot_residual(expr, xs, zs, ucmd)
+        if res > C.SDOT_RTOL:
+            raise VerifyError(f"internal: ds/dt along the nominal flow differs from b u1 by {res:.3g} (relative)")
+        sdot = f"; ds/dt along the nominal flow = b u1 (38) within {res:.2g} (relative)"
     return (
         f"confirmed on {count} sample points (seed {SAMPLE_SEED}) with the simulator's expressions: "
         f"max ||Delta f|| / (xi1 ||x|| + xi0) = {ratio.max():.3g}; sampled Gamma in [{gv.min():.4g}, "
-        f"{gv.max():.4g}]"
+        f"{gv.max():.4g}]{sdot}"
     )
