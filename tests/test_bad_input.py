@@ -99,6 +99,11 @@ def _paper_folder(w: Path, edit: tuple[str, str] | None) -> None:
 
 
 D = ("{d}",)
+#: A design whose explicit surface weight is not symmetric.
+ASYMMETRIC_P = (
+    'name = "p"\n[controller]\nsurface_weight = "explicit"\n'
+    "surface_p = [1.0, 2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]\n"
+)
 CASES = [
     # -- design files: unreadable, undecodable, unparsable, invalid -----------------------------
     Case("file-missing", ("simulate", "nope.toml"), ("nope.toml: no such design file", "paper-qismc")),
@@ -401,6 +406,50 @@ CASES = [
         "compare-out-proc", ("compare", *D, "--out", UNWRITABLE), ("--out: /proc/hgdctl-test: cannot write in /proc",)
     ),
     Case("compare-bad-second", ("compare", *D, "missing.toml"), ("missing.toml: no such design file",)),
+    # -- issue 14: H-infinity u0 and the surface weight, through verify and compare ------------------
+    Case(
+        "verify-weight-not-spd",
+        ("verify", "p.toml"),
+        ("p.toml: controller.surface_p:", "symmetric positive definite"),
+        _write("p.toml", ASYMMETRIC_P),
+    ),
+    Case(
+        "verify-weight-size",
+        ("verify", "p.toml"),
+        ("p.toml: controller.surface_p: expected 16 numbers",),
+        _write("p.toml", 'name = "p"\n[controller]\nsurface_weight = "explicit"\nsurface_p = [1.0, 0.0, 0.0, 1.0]\n'),
+    ),
+    Case(
+        "verify-weight-name",
+        ("verify", *D, "--set", "controller.kind='qismc'", "--set", 'controller.surface_weight="bogus"'),
+        ("--set: controller.surface_weight: 'bogus' is not one of identity, lyapunov, explicit",),
+    ),
+    Case(
+        "verify-hinf-gamma",
+        (
+            "verify",
+            *D,
+            "--set",
+            "controller.kind='qismc'",
+            "--set",
+            'nominal.method="hinf"',
+            "--set",
+            "nominal.gamma=1.0",
+        ),
+        ("--set: nominal.gamma: 1 is below the optimum gamma_opt",),
+    ),
+    Case(
+        "compare-hinf-gamma-second",
+        ("compare", *D, "h.toml", "--out", "cmp"),
+        ("h.toml: nominal.gamma: 1 is below the optimum gamma_opt",),
+        _write("h.toml", 'name = "h"\n[nominal]\nmethod = "hinf"\ngamma = 1.0\n'),
+    ),
+    Case(
+        "compare-weight-second",
+        ("compare", *D, "p.toml", "--out", "cmp"),
+        ("p.toml: controller.surface_p:", "symmetric positive definite"),
+        _write("p.toml", ASYMMETRIC_P),
+    ),
     Case(
         "reproduce-out-file",
         ("reproduce", "--out", "f.txt"),

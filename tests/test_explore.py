@@ -358,3 +358,32 @@ def test_report_is_self_contained_and_renders_in_chromium(tmp_path: Path, capsys
 def _line_pixels(img: np.ndarray) -> int:
     line = np.array([int(plotting.COLORS[0][i : i + 2], 16) / 255 for i in (1, 3, 5)])
     return int(np.sum(np.linalg.norm(img - line, axis=2) < COLOR_TOL))
+
+
+def test_compare_shows_hinf_gamma_and_the_surface_weight_side_by_side(tmp_path: Path, capsys) -> None:
+    """lqr-qismc against its H-infinity, Lyapunov-weighted variant: the designs table and compare.json name
+    the u0 method, gamma (gamma_opt) and the weight, with gamma as the built nominal design has it."""
+    from hgdctl.config.build import build
+
+    base = DESIGNS / "lqr-qismc.toml"
+    text = base.read_text().replace('name = "lqr_qismc"', 'name = "hinf_lyapunov"', 1)
+    text = text.replace('method = "lqr"', 'method = "hinf"', 1).replace(
+        "[controller]\n", '[controller]\nsurface_weight = "lyapunov"\n', 1
+    )
+    variant = tmp_path / "v.toml"
+    variant.write_text(text)
+    code, out, _ = _run(
+        capsys, "compare", str(base), str(variant), "--set", "simulation.horizon=0.005", "--out", str(tmp_path / "c")
+    )
+    assert code == 0
+    nom = build(load_design(variant, ["simulation.horizon=0.005"])).nominal  # independent: the design built directly
+    assert nom.gamma > nom.gamma_opt > 0
+    rows = {r["name"]: r for r in json.loads((tmp_path / "c" / "compare.json").read_text())["rows"]}
+    assert rows["hinf_lyapunov"]["nominal_method"] == "hinf" and rows["hinf_lyapunov"]["surface_weight"] == "lyapunov"
+    assert rows["hinf_lyapunov"]["gamma"] == pytest.approx(nom.gamma, rel=1e-12)
+    assert rows["hinf_lyapunov"]["gamma_opt"] == pytest.approx(nom.gamma_opt, rel=1e-12)
+    assert rows["lqr_qismc"]["nominal_method"] == "lqr" and rows["lqr_qismc"]["surface_weight"] == "identity"
+    gam = f"{nom.gamma:.5g} ({nom.gamma_opt:.5g})"
+    want = f"| `hinf_lyapunov` | qismc | hinf Q=[1, 1, 1e+06, 1] R=1e-06 gamma=opt | {gam} | lyapunov |"
+    md = (tmp_path / "c" / "compare.md").read_text()
+    assert want in out and want in md and "| `lqr_qismc` | qismc | lqr " in md

@@ -32,6 +32,8 @@ def run(args: argparse.Namespace) -> int:
     declare(args.out, "--out", folder=True)
     designs = [load_design(path, args.overrides) for path in args.design]  # validate all before running
     comp = compare(designs)
+    print(comp.designs_table())
+    print()
     print(comp.table())
     for path in comp.write(args.out):
         print(f"wrote {path}")

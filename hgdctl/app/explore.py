@@ -294,6 +294,17 @@ class Comparison:
         """Metrics by label."""
         return {k: v.metrics for k, v in self.items.items()}
 
+    def designs_table(self) -> str:
+        """Return the designs as a Markdown table: controller, u0 (method, gamma for H-infinity), surface weight."""
+        lines = ["| # | design | controller | u0 | γ (γ_opt) | surface weight |", "|---|---|---|---|---|---|"]
+        for i, v in enumerate(self.items.values(), 1):
+            row = _design_row(v)
+            gam = f"{row['gamma']:.5g} ({row['gamma_opt']:.5g})" if row["nominal_method"] == "hinf" else "-"
+            lines.append(
+                f"| {i} | `{v.label}` | {v.design.controller.kind} | {row['u0']} | {gam} | {row['surface_weight']} |"
+            )
+        return "\n".join(lines)
+
     def table(self) -> str:
         """Return the metrics as a Markdown table (conventions in the header)."""
         log = {v.metrics.log_period for v in self.items.values()}
@@ -313,6 +324,7 @@ class Comparison:
                 "integration": v.result.integration,
                 "dt": v.result.dt,
                 "log_period": v.metrics.log_period,
+                **_design_row(v),
             }
             st = v.result.stats
             if st is not None:
@@ -348,12 +360,24 @@ class Comparison:
         figs = self.figure_numbers()
         runs = {k: v.result for k, v in self.items.items()}
         written = [out / "compare.md", out / "compare.json"]
-        atomic_write(written[0], self.table() + "\n")
+        atomic_write(written[0], self.designs_table() + "\n\n" + self.table() + "\n")
         atomic_write(written[1], json_text(self.to_json()))
         for sig in ("e", "u", "s"):
             written.append(plotting.plot_overlay(runs, out / f"{sig}.png", (sig,), None, figs))
         written.append(plotting.plot_poles({k: v.eigenvalues for k, v in self.items.items()}, out / "poles.png"))
         return written
+
+
+def _design_row(v: Exploration) -> dict[str, Any]:
+    """What distinguishes a design in a comparison: its u0 (with gamma, gamma_opt) and its surface weight."""
+    n = v.nominal
+    return {
+        "u0": describe(v.design).split(", ", 1)[1],
+        "nominal_method": v.design.nominal.method,
+        "gamma": float(getattr(n, "gamma", 0.0)),
+        "gamma_opt": float(getattr(n, "gamma_opt", 0.0)),
+        "surface_weight": v.design.controller.surface_weight if v.design.controller.kind == "qismc" else "-",
+    }
 
 
 def compare(designs: Iterable[Design]) -> Comparison:
