@@ -60,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
         ]
         designs, labels = [d for d, _ in variants], [lb for _, lb in variants]
     comp = compare(designs, labels)
+    print(comp.designs_table())
+    print()
     print(comp.table())
     for path in comp.write(args.out):
         print(f"wrote {path}")
