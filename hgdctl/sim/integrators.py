@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections.abc import Mapping
 from numbers import Integral, Real
 
 import casadi as ca
@@ -34,6 +35,7 @@ import numpy as np
 
 from hgdctl.core.cbuild import build_library
 from hgdctl.core.errors import HgdctlError
+from hgdctl.sim.events import KIND_CODES, Locked, lock_modes
 from hgdctl.sim.rkcode import render_source
 from hgdctl.sim.rkresult import STAT_SLOTS, STATUS, peaks_from, stats_from
 from hgdctl.sim.rkresult import AdaptiveResult as AdaptiveResult
@@ -95,13 +97,13 @@ def _check_positive(name: str, value: float | None, allow_inf: bool, hint: str) 
     return float(value)
 
 
-def _settings(max_step, fixed_step, first_step, max_steps) -> tuple[np.ndarray, int]:
+def _settings(max_step, fixed_step, first_step, max_steps, events: bool = False) -> tuple[np.ndarray, int]:
     hmax = _check_positive("max_step", max_step, True, "use math.inf for no limit")
     hfix = _check_positive("fixed_step", fixed_step, False, "omit it for adaptive steps")
     h0 = _check_positive("first_step", first_step, False, "omit it for Hairer's estimate")
     if not (isinstance(max_steps, Integral) and int(max_steps) >= 1):
         raise IntegratorError(f"max_steps: must be an integer >= 1, got {max_steps!r}; use e.g. {DEFAULT_MAX_STEPS}")
-    return np.array([0.0, hmax, hfix, h0]), int(max_steps)
+    return np.array([0.0, hmax, hfix, h0, float(bool(events))]), int(max_steps)
 
 
 def _check_timing(n_log: int, log_period: float) -> None:
@@ -195,7 +197,7 @@ class _Engine:
         """Tableau name."""
         return self.tableau.name
 
-    def _functions(self) -> tuple[list[ca.Function], dict[str, int], str, str]:  # pragma: no cover
+    def _functions(self) -> tuple[list[ca.Function], Mapping[str, int | str], str, str]:  # pragma: no cover
         raise NotImplementedError
 
     def library(self) -> ctypes.CDLL:
@@ -227,6 +229,10 @@ class AdaptiveLoop(_Engine):
     peak_points : int
         Interior dense-output points per accepted step for the true peaks (default
         `PEAK_POINTS`, at theta = i / (peak_points + 1)); the step ends always count.
+    events : bool
+        Find the switching functions of rhs (comparisons, sign, abs, fmin, fmax: `hgdctl.sim.events`)
+        and compile the mode-locked rhs beside the original, so that `run` can hold the modes within a
+        step and stop at every switching event (default True; `run(events=False)` runs the original).
 
     Examples
     --------
@@ -243,6 +249,7 @@ class AdaptiveLoop(_Engine):
         outputs: ca.Function | None = None,
         method: str = DEFAULT_METHOD,
         peak_points: int = PEAK_POINTS,
+        events: bool = True,
     ) -> None:
         super().__init__(method, peak_points)
         self.rhs = _sx(rhs, "ad_rhs", "rhs", 2)
@@ -261,9 +268,18 @@ class AdaptiveLoop(_Engine):
         self.output_names = _names(outputs)
         self.outputs = _concat_outputs(out, "ad_out")
         self.ny = self.outputs.numel_out(0)
+        self.switching: Locked | None = lock_modes(self.rhs, self.outputs) if events else None
+        if self.switching is not None and self.switching.count == 0:
+            self.switching = None
 
-    def _functions(self) -> tuple[list[ca.Function], dict[str, int], str, str]:
-        return [self.rhs, self.outputs], {"NW": self.nw, "NQ": self.npar, "NY": self.ny}, "hgdad", ""
+    def _functions(self) -> tuple[list[ca.Function], dict[str, int | str], str, str]:
+        fns = [self.rhs, self.outputs]
+        sizes: dict[str, int | str] = {"NW": self.nw, "NQ": self.npar, "NY": self.ny}
+        sw = self.switching
+        if sw is not None:
+            fns += [sw.rhs, sw.outputs]
+            sizes |= {"NE": sw.count, "AD_KINDS": "{" + ", ".join(str(KIND_CODES[k]) for k in sw.kinds) + "}"}
+        return fns, sizes, "hgdad", ""
 
     def run(
         self,
@@ -280,6 +296,7 @@ class AdaptiveLoop(_Engine):
         first_step: float | None = None,
         fixed_step: float | None = None,
         method: str | None = None,
+        events: bool = True,
     ) -> AdaptiveResult:
         """Integrate from t = 0 to n_log log_period in one C call.
 
@@ -309,6 +326,11 @@ class AdaptiveLoop(_Engine):
             Every step this long (s), no error control (for order tests and fixed-step comparisons).
         method : str, optional
             The pair for this run (default the loop's; every pair is in the one compiled library).
+        events : bool
+            Hold the modes of the switching functions within a step and stop at every switching event,
+            located on the dense output (default True; no effect without switching functions or with
+            ``fixed_step``). False integrates the original rhs across them (steps shrink and are rejected
+            at each switch instead).
         """
         w0 = _vector("w0", w0, self.nw)
         _check_timing(n_log, log_period)
@@ -319,7 +341,7 @@ class AdaptiveLoop(_Engine):
         p = _vector("p", p, p.size)
         dist = _disturbance(disturbance, nd, n_log)
         atol_v = check_tolerances(rtol, atol, self.nw)
-        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps)
+        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps, events)
         settings[0] = rtol
         W = np.full((n_log + 1, self.nw), np.nan)
         Y = np.full((n_log + 1, self.ny), np.nan)

@@ -7,6 +7,7 @@ with the model's CasADi-generated functions, so switching method never recompile
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from string import Template
 
@@ -70,7 +71,9 @@ def render_method(tab: Tableau) -> str:
     )
 
 
-def render_source(functions: list[ca.Function], name: str, sizes: dict[str, int], driver: str, extra: str = "") -> str:
+def render_source(
+    functions: list[ca.Function], name: str, sizes: Mapping[str, int | str], driver: str, extra: str = ""
+) -> str:
     """One translation unit: CasADi C of `functions`, sizes, the common part, `extra`, every method and its driver."""
     sizes = {
         "SZ_ARG": max(f.sz_arg() for f in functions),

@@ -28,6 +28,10 @@ STAT_SLOTS = (
     "logged",
     "hmin_all",
     "ctrl",
+    "events",
+    "flips",
+    "event_rhs",
+    "chatter",
 )
 
 
@@ -57,6 +61,15 @@ class StepStats:
     """Controller samples evaluated (sampled-data loop; 0 for a continuous one)."""
     t_end: float
     """Time reached (s): the horizon when the run is ok."""
+    events: int = 0
+    """Switching events located (the step cut there and restarted in the new mode; `hgdctl.sim.events`)."""
+    mode_flips: int = 0
+    """Switching functions that changed sign where their branch is not selected (mode updated, no restart)."""
+    event_evaluations: int = 0
+    """Right-hand-side evaluations spent on the events (relevance tests and location; among `rhs_evaluations`)."""
+    chattering: int = 0
+    """1 when a mode switched back and forth (AD_CHATTER events <= 2 steps apart) and the run went on without
+    events; else 0."""
 
     @property
     def rejected_fraction(self) -> float:
@@ -182,4 +195,8 @@ def stats_from(st: np.ndarray) -> StepStats:
         restarts=int(v["restarts"]),
         controller_evaluations=int(v["ctrl"]),
         t_end=v["t_end"],
+        events=int(v["events"]),
+        mode_flips=int(v["flips"]),
+        event_evaluations=int(v["event_rhs"]),
+        chattering=int(v["chatter"]),
     )
