@@ -103,6 +103,15 @@ def hand_adaptive(
     return out, st
 
 
+def _without_events(cl: Any) -> Any:
+    """The default run of a `ClosedLoop` with the engine integrating across the switches (no event location)."""
+    from hgdctl.sim.adaptive import Settings
+
+    sim = cl.simulation
+    s = Settings(sim.tableau, sim.rtol, sim.atol, sim.max_step, sim.max_attempts, events=False)
+    return cl.run_adaptive(None, None, None, s)
+
+
 def bench_sim(args: argparse.Namespace) -> int:
     """Handle ``hgdctl bench sim``: the default (adaptive) run against its baselines, as ratios."""
     import control
@@ -132,8 +141,18 @@ def bench_sim(args: argparse.Namespace) -> int:
     )
     print(f"  accuracy vs the same method at rtol 1e-11: every metric within {err_all:.1e} (true peaks included)")
     print(f"hgdctl default run           : {ours * 1e3:9.2f} ms")
+    off = _without_events(cl)
+    t_off = _best(lambda: _without_events(cl), args.repeat)
+    so = off.stats
+    assert so is not None
+    print(
+        f"  event location: {st.events} events ({st.mode_flips} mode flips, {st.event_evaluations} rhs evaluations); "
+        f"rejected steps {so.rejected_fraction:.1%} without, {st.rejected_fraction:.1%} with; accepted steps "
+        f"{so.accepted} / {st.accepted}; without it {t_off * 1e3:.2f} ms, every metric within "
+        f"{_metric_error(metrics(off), ref, KEYS):.1e}"
+    )
 
-    # The same algorithm written by hand (no log, no dense output, no peaks).
+    # The same pair and step control written by hand (no log, no dense output, no peaks, no event location).
     hw = handwritten_library()
     prm = handwritten_parameters(cl)
     w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
@@ -141,8 +160,8 @@ def bench_sim(args: argparse.Namespace) -> int:
     out, hst = hand_adaptive(hw, w0, prm, horizon, sim)
     hrej = hst[1] / (hst[0] + hst[1])
     print(
-        f"hand-written C, same method : {hand * 1e3:9.2f} ms  ({int(hst[0])} steps, {hrej:.1%} rejected; "
-        f"int e^2 dt differs by {abs(out[6] - r.int_e2) / r.int_e2:.1e})"
+        f"hand-written C, same pair    : {hand * 1e3:9.2f} ms  ({int(hst[0])} steps, {hrej:.1%} rejected, no event "
+        f"location; int e^2 dt differs by {abs(out[6] - r.int_e2) / r.int_e2:.1e})"
     )
     print(f"  ratio hgdctl / hand-written C          : {ours / hand:9.2f}  (hgdctl also logs, peaks and scores)")
 

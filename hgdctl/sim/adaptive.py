@@ -6,7 +6,8 @@ the engine's result into a `SimResult`:
 - continuous controller (``ts = 0``): `AdaptiveLoop` on the loop's right-hand side
   ``rhs(w, pe)``, w = [x; z; int u^2; int e^2], with the outputs u, s, u0, u1, u_cmd of the
   controller's law, the plant's output e and ||x|| (logged by dense output and peaked over
-  every accepted step and its dense output);
+  every accepted step and its dense output), stopping at every switching event of the friction,
+  dead zone, sign/sat switching and clamps (`hgdctl.sim.events`);
 - sampled-data controller (``ts > 0``): `SampledLoop` with the plant's held-input right-hand
   side ``[x; int u^2; int e^2]``, the controller's own step (u, z_next, s, u0, u1, u_cmd once per
   period, peaked over every sample) and the plant outputs e and ||x||; the integrator restarts
@@ -50,6 +51,9 @@ class Settings:
     atol: float
     max_step: float
     max_steps: int
+    events: bool = True
+    """Continuous loop: hold the switching modes within a step and stop at every switching event
+    (`hgdctl.sim.events`); False integrates across the switches (the engine before event location)."""
 
 
 class AdaptivePath:
@@ -140,6 +144,7 @@ class AdaptivePath:
             max_step=s.max_step,
             max_steps=s.max_steps,
             method=s.tableau,
+            events=s.events,
         )
         k = r.n_logged
         W, Y = r.states[:k], r.outputs[:k]
