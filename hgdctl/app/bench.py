@@ -211,6 +211,44 @@ def bench_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def bench_events(args: argparse.Namespace) -> int:
+    """Handle ``hgdctl bench events``: the paper's continuous scenarios with and without event location."""
+    from hgdctl.config.build import closed_loop
+    from hgdctl.config.design import load_design
+    from hgdctl.sim.adaptive import Settings
+    from hgdctl.sim.metrics import KEYS, metrics
+
+    print(
+        "| scenario | run (ms) without / with | accepted steps | rejected | stability-limited | events (flips) "
+        "| vs rtol 1e-11 without / with |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for kind in ("qismc", "ismc", "smc"):
+        for unc in (False, True):
+            over = [f"plant.uncertainty={str(unc).lower()}", f"simulation.horizon={args.horizon!r}"]
+            cl = closed_loop(load_design(f"designs/paper-{kind}.toml", over))
+            sim = cl.simulation
+
+            def run(events: bool, rtol: float = sim.rtol, atol: float = sim.atol, cl: Any = cl, sim: Any = sim) -> Any:
+                s = Settings(sim.tableau, rtol, atol, sim.max_step, sim.max_attempts, events=events)
+                return cl.run_adaptive(None, None, None, s)
+
+            ref = metrics(run(False, 1e-11, 1e-13))
+            off, on = run(False), run(True)
+            t_off = _best(lambda run=run: run(False), args.repeat)
+            t_on = _best(lambda run=run: run(True), args.repeat)
+            a, b = off.stats, on.stats
+            assert a is not None and b is not None
+            e_off, e_on = _metric_error(metrics(off), ref, KEYS), _metric_error(metrics(on), ref, KEYS)
+            name = f"paper-{kind}{' ΔA, ΔB' if unc else ''}"
+            print(
+                f"| {name} | {t_off * 1e3:.1f} / {t_on * 1e3:.1f} | {a.accepted} / {b.accepted} | "
+                f"{a.rejected_fraction:.1%} / {b.rejected_fraction:.1%} | {a.stiff_fraction:.1%} / "
+                f"{b.stiff_fraction:.1%} | {b.events} ({b.mode_flips}) | {e_off:.1e} / {e_on:.1e} |"
+            )
+    return 0
+
+
 def bench_export(args: argparse.Namespace) -> int:
     """ns per exported step call: the generated C in a tight loop, a hand-written C law, and Python."""
     from hgdctl.config.design import load_design

@@ -54,6 +54,14 @@ def _sim(args: argparse.Namespace) -> int:
     return bench_sim(args)
 
 
+def _events(args: argparse.Namespace) -> int:
+    positive("--horizon", args.horizon, "s", "0.2")
+    count("--repeat", args.repeat)
+    from hgdctl.app.bench import bench_events
+
+    return bench_events(args)
+
+
 def _export(args: argparse.Namespace) -> int:
     count("--calls", args.calls)
     if args.ts is not None:
@@ -107,6 +115,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
     b.add_argument("--skip-baseline", action="store_true", help="skip the slow input_output_response run")
     b.set_defaults(handler=_sim)
+
+    b = bsub.add_parser(
+        "events",
+        help="the paper's continuous scenarios with and without event location (steps, rejections, time)",
+        description=(
+            "Run SMC, ISMC and QISMC on the paper's model, without and with Delta A, Delta B, at default accuracy "
+            "with the engine integrating across the switches and with event location; print a Markdown table of "
+            "time, steps, rejected and stability-limited fractions, events and the accuracy against rtol 1e-11."
+        ),
+    )
+    b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
+    b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
+    b.set_defaults(handler=_events)
 
     b = bsub.add_parser(
         "export",
