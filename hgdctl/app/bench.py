@@ -103,6 +103,15 @@ def hand_adaptive(
     return out, st
 
 
+def _without_events(cl: Any) -> Any:
+    """The default run of a `ClosedLoop` with the engine integrating across the switches (no event location)."""
+    from hgdctl.sim.adaptive import Settings
+
+    sim = cl.simulation
+    s = Settings(sim.tableau, sim.rtol, sim.atol, sim.max_step, sim.max_attempts, events=False)
+    return cl.run_adaptive(None, None, None, s)
+
+
 def bench_sim(args: argparse.Namespace) -> int:
     """Handle ``hgdctl bench sim``: the default (adaptive) run against its baselines, as ratios."""
     import control
@@ -132,8 +141,18 @@ def bench_sim(args: argparse.Namespace) -> int:
     )
     print(f"  accuracy vs the same method at rtol 1e-11: every metric within {err_all:.1e} (true peaks included)")
     print(f"hgdctl default run           : {ours * 1e3:9.2f} ms")
+    off = _without_events(cl)
+    t_off = _best(lambda: _without_events(cl), args.repeat)
+    so = off.stats
+    assert so is not None
+    print(
+        f"  event location: {st.events} events ({st.mode_flips} mode flips, {st.event_evaluations} rhs evaluations); "
+        f"rejected steps {so.rejected_fraction:.1%} without, {st.rejected_fraction:.1%} with; accepted steps "
+        f"{so.accepted} / {st.accepted}; without it {t_off * 1e3:.2f} ms, every metric within "
+        f"{_metric_error(metrics(off), ref, KEYS):.1e}"
+    )
 
-    # The same algorithm written by hand (no log, no dense output, no peaks).
+    # The same pair and step control written by hand (no log, no dense output, no peaks, no event location).
     hw = handwritten_library()
     prm = handwritten_parameters(cl)
     w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
@@ -141,8 +160,8 @@ def bench_sim(args: argparse.Namespace) -> int:
     out, hst = hand_adaptive(hw, w0, prm, horizon, sim)
     hrej = hst[1] / (hst[0] + hst[1])
     print(
-        f"hand-written C, same method : {hand * 1e3:9.2f} ms  ({int(hst[0])} steps, {hrej:.1%} rejected; "
-        f"int e^2 dt differs by {abs(out[6] - r.int_e2) / r.int_e2:.1e})"
+        f"hand-written C, same pair    : {hand * 1e3:9.2f} ms  ({int(hst[0])} steps, {hrej:.1%} rejected, no event "
+        f"location; int e^2 dt differs by {abs(out[6] - r.int_e2) / r.int_e2:.1e})"
     )
     print(f"  ratio hgdctl / hand-written C          : {ours / hand:9.2f}  (hgdctl also logs, peaks and scores)")
 
@@ -189,6 +208,44 @@ def bench_sim(args: argparse.Namespace) -> int:
         f"{abs(m.int_e2 - ref.int_e2) / ref.int_e2:.1e})"
     )
     print(f"  speed-up over it                       : {base / ours:9.0f}x  (target >= 1000)")
+    return 0
+
+
+def bench_events(args: argparse.Namespace) -> int:
+    """Handle ``hgdctl bench events``: the paper's continuous scenarios with and without event location."""
+    from hgdctl.config.build import closed_loop
+    from hgdctl.config.design import load_design
+    from hgdctl.sim.adaptive import Settings
+    from hgdctl.sim.metrics import KEYS, metrics
+
+    print(
+        "| scenario | run (ms) without / with | accepted steps | rejected | stability-limited | events (flips) "
+        "| vs rtol 1e-11 without / with |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for kind in ("qismc", "ismc", "smc"):
+        for unc in (False, True):
+            over = [f"plant.uncertainty={str(unc).lower()}", f"simulation.horizon={args.horizon!r}"]
+            cl = closed_loop(load_design(f"designs/paper-{kind}.toml", over))
+            sim = cl.simulation
+
+            def run(events: bool, rtol: float = sim.rtol, atol: float = sim.atol, cl: Any = cl, sim: Any = sim) -> Any:
+                s = Settings(sim.tableau, rtol, atol, sim.max_step, sim.max_attempts, events=events)
+                return cl.run_adaptive(None, None, None, s)
+
+            ref = metrics(run(False, 1e-11, 1e-13))
+            off, on = run(False), run(True)
+            t_off = _best(lambda run=run: run(False), args.repeat)
+            t_on = _best(lambda run=run: run(True), args.repeat)
+            a, b = off.stats, on.stats
+            assert a is not None and b is not None
+            e_off, e_on = _metric_error(metrics(off), ref, KEYS), _metric_error(metrics(on), ref, KEYS)
+            name = f"paper-{kind}{' ΔA, ΔB' if unc else ''}"
+            print(
+                f"| {name} | {t_off * 1e3:.1f} / {t_on * 1e3:.1f} | {a.accepted} / {b.accepted} | "
+                f"{a.rejected_fraction:.1%} / {b.rejected_fraction:.1%} | {a.stiff_fraction:.1%} / "
+                f"{b.stiff_fraction:.1%} | {b.events} ({b.mode_flips}) | {e_off:.1e} / {e_on:.1e} |"
+            )
     return 0
 
 
