@@ -11,6 +11,12 @@ double. A QISMC controller with the exact prediction is exported in s form by de
 keeps the digits of s); ``surface_form="z"`` exports the simulator's z form. A float export
 computes in float only (`hgdctl.codegen.floatc`). The closed-loop check of an export lives in
 `hgdctl.codegen.sil`, the cross builds in `hgdctl.codegen.target`.
+
+With ``measured`` (a `MeasuredController`: the controller behind an estimator, issue 11) the export
+also reads measured positions: ``<name>_init_y(st, y0)`` and ``<name>_step_y(st, y, &u)``, the
+estimator's memory ``xe`` and last estimate ``xhat`` in the state, and CasADi's C of the
+estimator's own SX (`MeasuredController.estimator_functions`) beside the law's. Without it the
+files are byte for byte those of a state-input export.
 """
 
 from __future__ import annotations
@@ -32,12 +38,14 @@ import numpy as np
 from hgdctl.codegen import floatc
 from hgdctl.control import sform
 from hgdctl.control.controller import Controller
+from hgdctl.control.estimator import MeasuredController
 from hgdctl.core.cbuild import build_library, compiler, flatten, generate, work_sizes
 from hgdctl.core.errors import HgdctlError
 from hgdctl.core.names import name_problem
 from hgdctl.core.output import place
 from hgdctl.core.templates import render
 from hgdctl.core.version import __version__
+from hgdctl.model.sensing import Sensing
 
 #: Flags every exported file must compile with (the firmware contract: strict C99, no warnings).
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
@@ -66,6 +74,19 @@ SFORM_FIELDS = (
     ("k", "unsigned long", False, "successful steps since init"),
     ("ready", "int", False, "1 once init succeeded"),
 )
+
+#: Fields a measurement export (``measured``) adds to ``<name>_state``, after the others:
+#: (field, C type, array size macro or "", comment).
+MEASURED_FIELDS = (
+    ("xe", "${name}_real", "NE", "estimator memory (${memory_doc})"),
+    ("xhat", "${name}_real", "NX", "state estimate x_hat of the last successful step_y or init_y"),
+    ("ready_y", "int", "", "1 once init_y succeeded"),
+)
+#: What the estimator's memory xe holds, per ``[estimator] kind``.
+MEMORY_DOCS = {
+    "observer": "the prediction x_pred of the state at this sample",
+    "difference": "the previous measurement y_prev, then the filtered velocities v",
+}
 
 #: Return codes (name, value, meaning); the header defines them as <NAME>_<name>.
 RETURN_CODES = (
@@ -110,6 +131,12 @@ class ExportResult:
     integration: str
     nx: int = 0
     surface_form: str = "z"
+    ny: int = 0
+    """Measured positions ``<name>_step_y`` reads (0: a state-input export without an estimator)."""
+    ne: int = 0
+    """Size of the estimator's memory ``xe`` in the state (0 without an estimator)."""
+    estimator: str = ""
+    """The estimator's kind, ``difference`` or ``observer`` (empty without one)."""
 
 
 def record_hash(rec: dict) -> str:
@@ -163,12 +190,107 @@ def surface_form(controller: Controller, requested: str | None = None) -> str:
     return requested
 
 
-def _fields(form: str, subs: dict[str, Any]) -> str:
+def _fields(form: str, subs: dict[str, Any], measured: bool = False) -> str:
     if form == "z":
         rows = [(f, t, "", c) for f, t, c in STATE_FIELDS]
     else:
         rows = [(f, t, f"[{subs['NAME']}_NX]" if arr else "", c) for f, t, arr, c in SFORM_FIELDS]
-    return "\n".join(f"  {Template(t).substitute(subs)} {f}{n}; /* {c} */" for f, t, n, c in rows)
+    if measured:
+        rows += [(f, t, f"[{subs['NAME']}_{size}]" if size else "", c) for f, t, size, c in MEASURED_FIELDS]
+    return "\n".join(
+        f"  {Template(t).substitute(subs)} {f}{n}; /* {Template(c).substitute(subs)} */" for f, t, n, c in rows
+    )
+
+
+def _matrix(a: np.ndarray) -> list[list[float]]:
+    return [[float(v) for v in row] for row in np.atleast_2d(a)]
+
+
+def estimator_record(measured: MeasuredController, sensing: Sensing | None = None) -> dict[str, Any]:
+    """What the JSON record keeps of an estimator (kind, gains, parameters) and of the encoders it reads."""
+    est = measured.estimator
+    rec: dict[str, Any] = {
+        "kind": est.kind,
+        "measured_states": list(est.measured),
+        "memory": est.nmem,
+        "parameters": {k: np.asarray(est.params.value(k)).ravel().tolist() for k in est.params.names},
+    }
+    if est.kind == "difference":
+        rec.update(cutoff_hz=float(est.cutoff), alpha=float(est.alpha))
+    else:
+        poles = np.linalg.eigvals(est.error_matrix)
+        poles = poles[np.lexsort((poles.imag, poles.real))]
+        rec.update(
+            gain=est.spec.gain,
+            L=_matrix(est.L),  # predictor gain: eig(Ad - L C) are the poles
+            M=_matrix(est.M),  # filter gain: x_hat = x_pred + M (y - C x_pred)
+            poles_re=poles.real.tolist(),
+            poles_im=poles.imag.tolist(),
+        )
+    out = {"estimator": rec}
+    if sensing is not None:
+        out["sensing"] = {
+            "motor_cpr": sensing.spec.motor_cpr,
+            "load_cpr": sensing.spec.load_cpr,
+            "count_rad": list(sensing.steps),
+            "noise": list(sensing.noise),
+            "delay": sensing.delay,
+            "seed": sensing.spec.seed,
+        }
+    return out
+
+
+def _measured_parts(
+    measured: MeasuredController, name: str, subs: dict[str, Any], x0: np.ndarray, state_names: tuple[str, ...]
+) -> tuple[list[ca.Function], dict[str, str]]:
+    """The estimator's generated functions and the text of every template piece of a measurement export."""
+    est = measured.estimator
+    pe = est.params.values
+    if not np.all(np.isfinite(pe)):
+        raise HgdctlError(f"{name}: an estimator parameter is not finite; the C step_y cannot hold it")
+    correct, update, initial = measured.estimator_functions
+    functions = [
+        flatten(f"{name}_casadi_correct", correct),
+        flatten(f"{name}_casadi_update", update),
+        flatten(f"{name}_casadi_initial", initial),
+    ]
+    words = [state_names[k] if k < len(state_names) else f"x[{k}]" for k in est.measured]
+    ysubs = {
+        **subs,
+        "ny": est.ny,
+        "ne": est.nmem,
+        "estimator_kind": est.kind,
+        "memory_doc": MEMORY_DOCS.get(est.kind, "its memory"),
+        "measured_names": ", ".join(words),
+    }
+    shapes = ", ".join(f"{n} {sh[0]}x{sh[1]}" for n, sh in zip(est.params.names, est.params.shapes, strict=True))
+    pieces = {
+        "y_defines": render("hgdctl.codegen", "header_y.h.in", **ysubs),
+        "y_api": render("hgdctl.codegen", "header_y_api.h.in", **ysubs),
+        "source_y": render(
+            "hgdctl.codegen",
+            "source_y.c.in",
+            **ysubs,
+            npe=len(pe),
+            est_params=_literals(pe),
+            est_params_doc=shapes,
+        ),
+        "harness_y": render(
+            "hgdctl.codegen",
+            "harness_y.c.in",
+            **ysubs,
+            y0=", ".join(repr(float(x0[k])) for k in est.measured),
+            huge="DBL_MAX" if subs["real"] == "double" else "FLT_MAX",
+        ),
+        "y_checks": render("hgdctl.codegen", "main_y_call.c.in", **ysubs),
+        "memory_doc": ysubs["memory_doc"],
+    }
+    return functions, pieces
+
+
+def _literals(values: np.ndarray) -> str:
+    """C initialiser rows of a parameter vector, four per line."""
+    return ",\n".join("  " + ", ".join(repr(float(v)) for v in values[i : i + 4]) for i in range(0, len(values), 4))
 
 
 def texts(
@@ -180,12 +302,17 @@ def texts(
     plant_description: str = "a plant",
     state_names: tuple[str, ...] = (),
     form: str | None = None,
+    measured: MeasuredController | None = None,
+    sensing: Sensing | None = None,
 ) -> tuple[dict[str, str], str]:
     """Return {file suffix: text} of the export of ``controller`` and its hash (nothing is written).
 
-    ``form`` is the surface form (`surface_form`: default ``s`` where it exists).
+    ``form`` is the surface form (`surface_form`: default ``s`` where it exists). ``measured`` adds
+    the measurement entry points (module doc); ``sensing`` (its encoders) enters the record only.
     """
     _check_name(name)
+    if measured is not None and measured.controller is not controller:
+        raise HgdctlError(f"{name}: the measured controller wraps another controller than the one exported")
     if real not in REALS:
         raise HgdctlError(f"--real {real!r}: use double or float")
     if not controller.ts > 0:
@@ -215,6 +342,8 @@ def texts(
     }
     if form == "s":  # z-form records (and hashes) stay as they were before the s form existed
         rec["surface_form"] = "s"
+    if measured is not None:  # as for the s form: records without an estimator keep their hash
+        rec.update(ny=measured.ny, **estimator_record(measured, sensing))
     digest = record_hash(rec)
     if form == "z":
         step = flatten(f"{name}_casadi_step", controller.step_function)
@@ -237,29 +366,45 @@ def texts(
         "plant_description": plant_description,
     }
     codes = "\n".join(f"/** {c} */\n#define {name.upper()}_{n} {v}" for n, v, c in RETURN_CODES)
-    params = ",\n".join("  " + ", ".join(repr(float(v)) for v in values[i : i + 4]) for i in range(0, len(values), 4))
+    params = _literals(values)
     doc = ", ".join(f"{n} {sh[0]}x{sh[1]}" for n, sh in zip(names, shapes, strict=True))
-    sizes = {k.lower(): v for k, v in work_sizes([step, init]).items()}
     x0 = np.zeros(controller.n) if x0 is None else np.asarray(x0, dtype=float)
-    header = render("hgdctl.codegen", "header.h.in", **subs, fields=_fields(form, subs), codes=codes)
+    functions = [step, init]
+    pieces = dict.fromkeys(("y_defines", "y_api", "source_y", "harness_y", "y_checks"), "")
+    if measured is not None:
+        extra, pieces = _measured_parts(measured, name, subs, x0, state_names)
+        functions += extra
+    sizes = {k.lower(): v for k, v in work_sizes(functions).items()}
+    fields = _fields(form, {**subs, "memory_doc": pieces.get("memory_doc", "")}, measured is not None)
+    header = render(
+        "hgdctl.codegen",
+        "header.h.in",
+        **subs,
+        fields=fields,
+        codes=codes,
+        y_defines=pieces["y_defines"],
+        y_api=pieces["y_api"],
+    )
     source = render(
         "hgdctl.codegen",
         "source.c.in" if form == "z" else "source_sform.c.in",
         **subs,
-        casadi_code=generate_code([step, init], name),
+        casadi_code=generate_code(functions, name),
         params=params,
         np=len(values),
         params_doc=doc,
         nout=step.nnz_out(),
         **sizes,
     )
+    source += pieces["source_y"]
     main = render(
         "hgdctl.codegen",
         "main.c.in",
         **subs,
         x0=", ".join(repr(float(v)) for v in x0),
         huge="DBL_MAX" if real == "double" else "FLT_MAX",
-        same_state=render("hgdctl.codegen", f"same_state_{form}.c.in", **subs),
+        same_state=render("hgdctl.codegen", f"same_state_{form}.c.in", **subs) + pieces["harness_y"],
+        y_checks=pieces["y_checks"],
     )
     json_text = json.dumps({**rec, "hash": digest}, indent=2) + "\n"
     files = {".h": header, ".c": source, ".json": json_text, "_main.c": main}
@@ -286,6 +431,8 @@ def export(
     plant_description: str = "a plant",
     state_names: tuple[str, ...] = (),
     form: str | None = None,
+    measured: MeasuredController | None = None,
+    sensing: Sensing | None = None,
 ) -> ExportResult:
     """Write the C export of a sampled-data controller's step and return what was written.
 
@@ -307,10 +454,17 @@ def export(
         Words for the header's comments.
     form : {"z", "s"}, optional
         Surface form (`surface_form`); default ``s`` for QISMC with the exact prediction, else ``z``.
+    measured : MeasuredController, optional
+        ``controller`` behind its estimator: the export also reads measured positions
+        (``<name>_init_y``, ``<name>_step_y``; module doc).
+    sensing : Sensing, optional
+        The encoders ``measured`` reads, for the record (the C takes their reading as it is).
     """
     form = surface_form(controller, form)
     compiler()  # fail early, before anything is generated or written
-    files_text, digest = texts(controller, name, real, record, x0, plant_description, state_names, form)
+    files_text, digest = texts(
+        controller, name, real, record, x0, plant_description, state_names, form, measured, sensing
+    )
     out = Path(out_dir)
     with tempfile.TemporaryDirectory(prefix=f"hgdctl-{name}-") as tmp:
         tmp_dir = Path(tmp)
@@ -325,12 +479,16 @@ def export(
             place(tmp_dir / f"{name}{suffix}", target)  # staged until the command succeeds (core.output)
             files[key] = target
     integration = str(getattr(controller.law, "integration", ""))
-    return ExportResult(name, out, files, digest, real, controller.ts, integration, controller.n, form)
+    ny, ne, kind = (measured.ny, measured.nmem, measured.estimator.kind) if measured is not None else (0, 0, "")
+    return ExportResult(name, out, files, digest, real, controller.ts, integration, controller.n, form, ny, ne, kind)
 
 
 # -- loading an export --------------------------------------------------------------------
-def state_struct(real: str, form: str = "z", nx: int = 0) -> type[ctypes.Structure]:
+def state_struct(real: str, form: str = "z", nx: int = 0, ne: int = 0) -> type[ctypes.Structure]:
     """Return the ctypes mirror of ``<name>_state`` (from the same field list as the header).
+
+    ``ne > 0``: the state of a measurement export, with the `MEASURED_FIELDS` (estimator memory of
+    ``ne`` entries) after the others.
 
     The s-form mirror (``nx`` states) also has a ``z`` property, the z-form state it stands for
     (`hgdctl.control.sform.zform_state`), so that checks written for the z form log and set
@@ -343,10 +501,13 @@ def state_struct(real: str, form: str = "z", nx: int = 0) -> type[ctypes.Structu
     def kind(t: str) -> Any:
         return next(v for k, v in kinds.items() if t.endswith(k))
 
+    sizes = {"NE": ne, "NX": nx}
+    extra = [(f, kind(t) * sizes[n] if n else kind(t)) for f, t, n, _ in MEASURED_FIELDS] if ne > 0 else []
+    tag = f"_y{ne}_{nx}" if ne > 0 else ""
     if form == "z":
-        fields = [(f, kind(t)) for f, t, _ in STATE_FIELDS]
-        return type(f"State_{real}", (ctypes.Structure,), {"_fields_": fields})
-    fields = [(f, kind(t) * nx if arr else kind(t)) for f, t, arr, _ in SFORM_FIELDS]
+        fields = [(f, kind(t)) for f, t, _ in STATE_FIELDS] + extra
+        return type(f"State_{real}{tag}", (ctypes.Structure,), {"_fields_": fields})
+    fields = [(f, kind(t) * nx if arr else kind(t)) for f, t, arr, _ in SFORM_FIELDS] + extra
 
     def get_z(self: Any) -> float:
         return sform.zform_state(np.array(self.x_prev), np.array(self.dx_pred), self.s_pred)
@@ -356,7 +517,7 @@ def state_struct(real: str, form: str = "z", nx: int = 0) -> type[ctypes.Structu
         self.x_prev[:] = [0.0] * nx
         self.dx_pred[:] = [0.0] * nx
 
-    return type(f"SFormState_{real}_{nx}", (ctypes.Structure,), {"_fields_": fields, "z": property(get_z, set_z)})
+    return type(f"SFormState_{real}_{nx}{tag}", (ctypes.Structure,), {"_fields_": fields, "z": property(get_z, set_z)})
 
 
 class CompiledExport:
@@ -364,7 +525,9 @@ class CompiledExport:
 
     The adapter (``templates/adapter.c.in``) wraps ``<name>_step`` as the simulator's
     ``hgd_ctrl_fn`` (double in, double out), so the simulator's own sampled-data loop can
-    drive the exported C (`hgdctl.sim.closedloop.ClosedLoop.run_external`).
+    drive the exported C (`hgdctl.sim.closedloop.ClosedLoop.run_external`). A measurement export
+    also gets ``<name>_check_ctrl_y`` (``templates/adapter_y.c.in``), ``<name>_step_y`` as the
+    driver's ``hgd_ctrl_y_fn`` (`ClosedLoop.run_external_y`), and ``init_y_fn``, ``step_y_fn``.
     """
 
     def __init__(self, exported: ExportResult) -> None:
@@ -373,19 +536,17 @@ class CompiledExport:
         source = exported.files["source"].read_text()
         # The header is included by name: compile a copy with the header inlined.
         header = exported.files["header"].read_text()
-        adapter = render(
-            "hgdctl.codegen",
-            "adapter.c.in" if exported.surface_form == "z" else "adapter_sform.c.in",
-            name=name,
-            NAME=name.upper(),
-        )
+        sform_ = "" if exported.surface_form == "z" else "_sform"
+        adapter = render("hgdctl.codegen", f"adapter{sform_}.c.in", name=name, NAME=name.upper())
+        if exported.ne > 0:
+            adapter += render("hgdctl.codegen", f"adapter_y{sform_}.c.in", name=name, NAME=name.upper())
         single = source.replace(f'#include "{name}.h"', header, 1) + adapter
         flags = (*STRICT_FLAGS, *floatc.strict_flags(exported.real), "-fPIC", "-shared")
         self.lib = build_library(single, f"{name}_export", flags=flags)
         self.real = ctypes.c_double if exported.real == "double" else ctypes.c_float
         self.dtype = np.float64 if exported.real == "double" else np.float32
-        self.nx = exported.nx
-        self.State = state_struct(exported.real, exported.surface_form, exported.nx)
+        self.nx, self.ny, self.ne = exported.nx, exported.ny, exported.ne
+        self.State = state_struct(exported.real, exported.surface_form, exported.nx, exported.ne)
         vec = ctypes.POINTER(self.real)
         self.init_fn = getattr(self.lib, f"{name}_init")
         self.init_fn.argtypes = [ctypes.POINTER(self.State), vec]
@@ -397,3 +558,12 @@ class CompiledExport:
         if address is None:  # pragma: no cover - a loaded symbol has an address
             raise HgdctlError(f"{name}_check_ctrl: not found in the compiled export")
         self.adapter: int = address
+        self.adapter_y = 0
+        if exported.ne > 0:
+            self.init_y_fn = getattr(self.lib, f"{name}_init_y")
+            self.init_y_fn.argtypes = [ctypes.POINTER(self.State), vec]
+            self.init_y_fn.restype = ctypes.c_int
+            self.step_y_fn = getattr(self.lib, f"{name}_step_y")
+            self.step_y_fn.argtypes = [ctypes.POINTER(self.State), vec, vec]
+            self.step_y_fn.restype = ctypes.c_int
+            self.adapter_y = ctypes.cast(getattr(self.lib, f"{name}_check_ctrl_y"), ctypes.c_void_p).value or 0

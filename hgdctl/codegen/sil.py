@@ -6,6 +6,12 @@ own sampled-data driver (`ClosedLoop.run_external`, through the check adapter of
 difference is the controller's. It is compared with the symbolic sampled-data run on the
 same RK4 driver (``run(method="rk4")``, whatever the design's ``simulation.method``), and
 the C step alone with the symbolic step at random states.
+
+A loop whose controller reads encoders (``loop.measured``) checks the export's measurement entry
+points instead: ``<name>_init_y`` from the loop's first measurement, then ``<name>_step_y`` in the
+same driver with the same encoders and the same noise sequence (`ClosedLoop.run_external_y`),
+against the symbolic run with sensing; u, x and the estimate x_hat are compared. The random-point
+check then compares ``<name>_step_y`` with `MeasuredController.step_y_function`.
 """
 
 from __future__ import annotations
@@ -18,12 +24,18 @@ import casadi as ca
 import numpy as np
 
 from hgdctl.codegen.export import CompiledExport
+from hgdctl.core.errors import HgdctlError
 from hgdctl.sim.closedloop import ClosedLoop
 from hgdctl.sim.metrics import KEYS, Metrics, format_value, metrics
 from hgdctl.sim.result import SimResult
 
 #: Double export: max relative difference on u and x over the closed-loop run.
 SIL_TOL_DOUBLE = 1e-9
+#: Double z-form export read through ``<name>_step_y``: max relative difference on u, x and x_hat over the
+#: run with sensing (issue 11: the generated estimator and law are the simulator's own SX).
+SIL_TOL_MEASURED = 1e-12
+#: Double s-form export through ``<name>_step_y``: the s form is the law rearranged (measured, see the README).
+SIL_TOL_MEASURED_SFORM = 1e-9
 #: Float export, closed loop: max relative difference on u and x (measured, see the README).
 SIL_TOL_FLOAT = 5e-2
 #: Float export: metrics must agree to 3 significant digits, |a - b| <= this * |b| ...
@@ -34,10 +46,15 @@ METRIC_FLOOR_FLOAT = 1e-5
 #: C step vs the symbolic (double) function at random states, relative to each output's range.
 RANDOM_TOL_DOUBLE = 1e-12
 RANDOM_TOL_FLOAT = 5e-4
+#: Metrics of the command before the amplifier's limit: the export returns the limited voltage only (its
+#: check adapters log it as the command too), so these are shown but never a criterion.
+COMMAND_METRICS = ("max_abs_u_cmd", "saturated_fraction")
 #: Random states of the step check.
 RANDOM_POINTS = 500
 #: Outputs of the step compared at the random states.
 _STEP_OUTPUTS = ("u", "z_next", "s", "u0", "u1")
+#: Outputs of ``<name>_step_y`` compared at the random points: the step's, the estimate and the estimator memory.
+_STEP_Y_OUTPUTS = (*_STEP_OUTPUTS, "xhat", "xe_next")
 
 
 @dataclass(frozen=True)
@@ -49,6 +66,10 @@ class SilReport:
     name, real : str
     rel_u, rel_x : float
         Max over the run of |C - Python| divided by the max |Python| of the signal (per state for x).
+    rel_xhat : float
+        As ``rel_x`` for the estimate x_hat of a measurement export (``step_y``); nan otherwise.
+    entry : str
+        The entry point driven in the loop: ``step`` (the state) or ``step_y`` (measured positions).
     random_err : dict
         Per output of the step (u, z_next, s, u0, u1): max |C - symbolic| over the random states,
         divided by that output's max |symbolic|.
@@ -86,16 +107,19 @@ class SilReport:
     scenario: str = "design"
     floor: tuple[str, ...] = ()
     result_c: SimResult | None = field(default=None, repr=False)
+    rel_xhat: float = math.nan
+    entry: str = "step"
 
     def summary(self) -> str:
         """Return a few lines for the terminal."""
         verdict = "PASS" if self.passed else "FAIL"
         rnd = max(self.random_err.values())
+        xhat = f", xhat {self.rel_xhat:.3g}" if self.entry == "step_y" else ""
         lines = [
-            f"{self.name} ({self.real}): SIL check {verdict} over {self.samples} samples, C run {self.status}, "
-            f"Python run {self.metrics_py.status}, scenario {self.scenario}",
-            f"  closed loop: max rel diff u {self.rel_u:.3g}, x {self.rel_x:.3g} (tolerance {self.tol_sil:g})",
-            f"  step vs symbolic at {RANDOM_POINTS} random states: max rel diff {rnd:.3g} (tolerance "
+            f"{self.name} ({self.real}): SIL check {verdict} of {self.entry} over {self.samples} samples, C run "
+            f"{self.status}, Python run {self.metrics_py.status}, scenario {self.scenario}",
+            f"  closed loop: max rel diff u {self.rel_u:.3g}, x {self.rel_x:.3g}{xhat} (tolerance {self.tol_sil:g})",
+            f"  {self.entry} vs symbolic at {RANDOM_POINTS} random points: max rel diff {rnd:.3g} (tolerance "
             f"{self.tol_random:g})",
             "  metric            C               Python          rel diff",
         ]
@@ -104,6 +128,10 @@ class SilReport:
             lines.append(f"  {k:<17} {c:<15} {py:<15} {self.metric_rel[k]:.3g}")
         if self.tol_metrics:
             lines.append(f"  metrics tolerance (3 significant digits): {self.tol_metrics:g}")
+        if any(self.metric_rel[k] for k in COMMAND_METRICS):
+            lines.append(
+                f"  not compared: {', '.join(COMMAND_METRICS)} (the C returns the limited voltage, not the command)"
+            )
         if self.floor:
             lines.append(
                 f"  below float resolution ({METRIC_FLOOR_FLOAT:g} x |e(0)| or horizon), counted equal: "
@@ -122,6 +150,20 @@ def run_c(loop: ClosedLoop, compiled: CompiledExport) -> tuple[SimResult, int]:
     if rc != 0:  # the C refuses x0 (e.g. ERR_RANGE): a result, as a run that diverged at once
         return loop.diverged_result(x0, f"init returned {rc}"), 0
     result, samples, _ = loop.run_external(c.adapter, ctypes.addressof(st), z0=float(st.z), x0=x0)
+    return result, samples
+
+
+def run_c_y(loop: ClosedLoop, compiled: CompiledExport) -> tuple[SimResult, int]:
+    """As `run_c` through the measurement entry points: ``init_y`` at the loop's first measurement, then ``step_y``."""
+    c = compiled
+    x0 = np.asarray(loop.simulation.x0, dtype=float)
+    st = c.State()
+    y0 = loop.first_measurement(x0)
+    yr = (c.real * c.ny)(*[float(v) for v in y0.astype(c.dtype)])
+    rc = c.init_y_fn(ctypes.byref(st), yr)
+    if rc != 0:
+        return loop.diverged_result(x0, f"init_y returned {rc}"), 0
+    result, samples, _ = loop.run_external_y(c.adapter_y, ctypes.addressof(st), z0=float(st.z), x0=x0)
     return result, samples
 
 
@@ -173,6 +215,61 @@ def random_step_check(
     return errs
 
 
+def random_step_y_check(
+    loop: ClosedLoop, compiled: CompiledExport, ref: SimResult, n: int = RANDOM_POINTS, seed: int = 0
+) -> dict[str, float]:
+    """Compare ``<name>_step_y`` with `MeasuredController.step_y_function` at random points; relative error per output.
+
+    A point is a previous state x uniform in 1.5 times the box of the reference run's states and an
+    input u in 1.5 times its range, the estimator memory the estimator's own update from them
+    (xe = update(x, u, C x)), a measurement y = C x plus up to 1.5 times the largest change of a
+    position between two logs, and z as in `random_step_check` around the law's ``init`` at the
+    estimate, so that s is on both sides of the switching function.
+    """
+    mc = loop.measured
+    assert mc is not None
+    ct, est, c = mc.controller, mc.estimator, compiled
+    p = mc.values
+    pe = est.params.values
+    rng = np.random.default_rng(seed)
+    box = 1.5 * np.max(np.abs(ref.states), axis=1) + 1e-6
+    X = rng.uniform(-1, 1, (ct.n, n)) * box[:, None]
+    U = rng.uniform(-1, 1, (ct.m, n)) * (1.5 * float(np.max(np.abs(ref.u))) + 1e-6)
+    Yp = est.C @ X
+    dy = 1.5 * np.max(np.abs(np.diff(ref.states[list(est.measured)], axis=1)), axis=1) + 1e-9
+    Y = Yp + rng.uniform(-1, 1, (mc.ny, n)) * dy[:, None]
+    correct, update, _ = mc.estimator_functions
+    mem = np.array(update.map(n)(X, U, Yp, pe), dtype=float).reshape(mc.nmem, n)
+    mem = mem.astype(c.dtype).astype(float)  # the C sees exactly these numbers
+    Y = Y.astype(c.dtype).astype(float)
+    xhat = np.array(correct.map(n)(Y, mem, pe), dtype=float).reshape(ct.n, n)
+    Z = np.array(ct.init_function.map(n)(xhat, ct.params.values)).ravel()
+    s_scale = max(1.5 * float(np.max(np.abs(ref.s))), 1e-3 * float(np.max(np.abs(Z))), 1e-3)
+    Z = (Z + rng.uniform(-1, 1, n) * s_scale).astype(c.dtype).astype(float)
+    u_, zc_, s_, u0_, u1_, _, xh_ = (
+        np.array(o, dtype=float) for o in mc.step_y_function.map(n)(Y, np.r_[mem, Z[None, :]], p)
+    )
+    sym = {"u": u_, "z_next": zc_[-1:], "s": s_, "u0": u0_, "u1": u1_, "xhat": xh_, "xe_next": zc_[:-1]}
+    out = {k: np.full_like(v, math.nan) for k, v in sym.items()}
+    yr, u = (c.real * mc.ny)(), c.real(0.0)
+    for i in range(n):
+        st = c.State(z=Z[i], ready=1, ready_y=1)
+        st.xe[:] = mem[:, i].tolist()
+        yr[:] = Y[:, i].tolist()
+        if c.step_y_fn(ctypes.byref(st), yr, ctypes.byref(u)) != 0:
+            continue
+        for k, v in (("u", [u.value]), ("z_next", [st.z]), ("s", [st.s]), ("u0", [st.u0]), ("u1", [st.u1])):
+            out[k][:, i] = v
+        out["xhat"][:, i] = list(st.xhat)
+        out["xe_next"][:, i] = list(st.xe)
+    errs = {}
+    for k in _STEP_Y_OUTPUTS:
+        d = np.abs(out[k] - sym[k])
+        scale = np.maximum(np.max(np.abs(sym[k]), axis=1), np.finfo(float).tiny)
+        errs[k] = math.inf if not np.all(np.isfinite(d)) else float(np.max(np.max(d, axis=1) / scale))
+    return errs
+
+
 def _metric_scale(key: str, loop: ClosedLoop) -> float:
     """Resolution scale of a metric: |e(0)| for error metrics, the horizon for times, 0 otherwise."""
     if key in ("steady_state_error", "max_overshoot"):
@@ -185,12 +282,25 @@ def _metric_scale(key: str, loop: ClosedLoop) -> float:
 def check(loop: ClosedLoop, compiled: CompiledExport, scenario: str = "design") -> SilReport:
     """Check a compiled export of ``loop.controller`` in ``loop``: closed loop, random states, metrics."""
     real = compiled.exported.real
+    measured = loop.measured is not None
+    if measured != (compiled.ne > 0):
+        raise HgdctlError(
+            f"{compiled.exported.name}: the loop {'reads' if measured else 'does not read'} encoders but the export "
+            f"{'has no' if measured else 'has an'} estimator: export and check the same design"
+        )
     py = loop.run(warn=False, method="rk4")  # the same RK4 driver as the C run: any difference is the controller's
-    res_c, samples = run_c(loop, compiled)
+    res_c, samples = run_c_y(loop, compiled) if measured else run_c(loop, compiled)
     rel_u = _rel(res_c.u, py.u)
     rel_x = _rel(res_c.states, py.states)
+    rel_xhat = _rel(res_c.xhat, py.xhat) if res_c.xhat is not None and py.xhat is not None else math.nan
     # The random states are drawn from the reference run's box: there is none when it did not finish.
-    rnd = random_step_check(loop, compiled, py) if py.status == "ok" else dict.fromkeys(_STEP_OUTPUTS, math.nan)
+    outputs = _STEP_Y_OUTPUTS if measured else _STEP_OUTPUTS
+    if py.status != "ok":
+        rnd = dict.fromkeys(outputs, math.nan)
+    elif measured:
+        rnd = random_step_y_check(loop, compiled, py)
+    else:
+        rnd = random_step_check(loop, compiled, py)
     mc, mp = metrics(res_c), metrics(py)
     mrel, floor = {}, []
     for k in KEYS:
@@ -200,15 +310,18 @@ def check(loop: ClosedLoop, compiled: CompiledExport, scenario: str = "design") 
             floor.append(k)  # below float resolution of the metric: counts as equal
     if real == "double":
         tol_sil, tol_rnd, tol_m = SIL_TOL_DOUBLE, RANDOM_TOL_DOUBLE, 0.0
+        if measured:
+            tol_sil = SIL_TOL_MEASURED if compiled.exported.surface_form == "z" else SIL_TOL_MEASURED_SFORM
         ok_m = True
     else:
         tol_sil, tol_rnd, tol_m = SIL_TOL_FLOAT, RANDOM_TOL_FLOAT, METRIC_RTOL_FLOAT
-        ok_m = all(v <= tol_m or k in floor for k, v in mrel.items())
+        ok_m = all(v <= tol_m or k in floor or k in COMMAND_METRICS for k, v in mrel.items())
     passed = (
         res_c.status == "ok"
         and py.status == "ok"
         and rel_u <= tol_sil
         and rel_x <= tol_sil
+        and (not measured or rel_xhat <= tol_sil)
         and max(rnd.values()) <= tol_rnd
         and ok_m
     )
@@ -230,4 +343,6 @@ def check(loop: ClosedLoop, compiled: CompiledExport, scenario: str = "design") 
         scenario,
         tuple(floor),
         res_c,
+        rel_xhat,
+        "step_y" if measured else "step",
     )

@@ -14,11 +14,12 @@ import numpy as np
 from hgdctl.codegen import pil, sil
 from hgdctl.codegen import target as TG
 from hgdctl.codegen.export import REALS, CompiledExport, ExportResult, export
-from hgdctl.config.build import build, closed_loop
+from hgdctl.config.build import build, closed_loop, sensing_of
 from hgdctl.config.design import Design
 from hgdctl.control.surfaces import INTEGRATIONS
 from hgdctl.core.errors import DesignError, HgdctlError
 from hgdctl.core.output import read_bytes
+from hgdctl.model.sensing import Sensing
 from hgdctl.sim.closedloop import ClosedLoop
 
 #: The float and s-form checks run on the smooth scenario: the nonlinear plant is chaotically sensitive (README).
@@ -59,11 +60,15 @@ def export_files(
     """Write the C export of a design's controller step (`hgdctl.codegen.export.export`) and return what was written.
 
     ``surface_form`` ``z`` or ``s``; default ``s`` for QISMC with the exact prediction, else ``z``.
+    A design whose ``estimator.kind`` is not ``state`` also exports the measurement entry points
+    (``<name>_init_y``, ``<name>_step_y``) with its estimator.
     """
     if real not in REALS:
         raise HgdctlError(f"--real {real!r}: use double or float")
     d = export_design(design, ts, integration)
     parts = build(d)
+    sensed = sensing_of(d, parts.plant, parts.controller)
+    sensing, measured = sensed if sensed is not None else (None, None)
     return export(
         parts.controller,
         d.name,
@@ -74,6 +79,8 @@ def export_files(
         plant_description="a harmonic gear drive",
         state_names=tuple(f"{s} ({u})" for s, u in zip(parts.plant.state_names, parts.plant.state_units, strict=True)),
         form=surface_form,
+        measured=measured,
+        sensing=sensing,
     )
 
 
@@ -98,13 +105,35 @@ def sil_check(
     # on the smooth plant: the nonlinear loop is chaotically sensitive to rounding (README, Exporting).
     if real == "float" or exp.surface_form == "s":
         dc = d.replace(SMOOTH)
-        if not np.array_equal(closed_loop(dc).controller.params.values, closed_loop(d).controller.params.values):
+        if not np.array_equal(_exported_parameters(closed_loop(dc)), _exported_parameters(closed_loop(d))):
             raise HgdctlError(
                 f"{d.source}: the smooth check scenario changes the controller; cannot check the {real} "
                 f"{exp.surface_form}-form export"
             )
         d, scenario = dc, "smooth: " + ", ".join(f"{k}={v!r}" for k, v in SMOOTH.items())
-    return sil.check(closed_loop(d), compiled, scenario)
+    loop = closed_loop(d)
+    if real == "float" and loop.sensing is not None and any(loop.sensing.steps):
+        # A float export rounds the estimate, so its loop crosses an encoder count at another sample than
+        # the double one's and the runs part by a whole count: check the float arithmetic with exact
+        # encoders (same estimator, gains, noise and delay).
+        loop = exact_encoders(loop)
+        scenario += ", exact encoders (motor_cpr = load_cpr = 0)"
+    return sil.check(loop, compiled, scenario)
+
+
+def exact_encoders(loop: ClosedLoop) -> ClosedLoop:
+    """The loop with the same estimator, noise and delay but encoders without counts (``*_cpr = 0``)."""
+    assert loop.sensing is not None
+    spec = dataclasses.replace(loop.sensing.spec, motor_cpr=0, load_cpr=0)
+    sensing = Sensing(spec, loop.sensing.measured, loop.sensing.n)
+    return ClosedLoop(
+        loop.plant, loop.controller, loop.simulation, loop.name, loop.source, sensing=sensing, measured=loop.measured
+    )
+
+
+def _exported_parameters(loop: ClosedLoop) -> np.ndarray:
+    """The part of a loop's parameter vector that an export holds: the controller's and its estimator's."""
+    return loop.parameters[loop.n_plant :]
 
 
 # -- targets and processor in the loop --------------------------------------------------------------
