@@ -34,8 +34,11 @@ SIL_TOL_DOUBLE = 1e-9
 #: Double z-form export read through ``<name>_step_y``: max relative difference on u, x and x_hat over the
 #: run with sensing (issue 11: the generated estimator and law are the simulator's own SX).
 SIL_TOL_MEASURED = 1e-12
-#: Double s-form export through ``<name>_step_y``: the s form is the law rearranged (measured, see the README).
-SIL_TOL_MEASURED_SFORM = 1e-9
+#: Double s-form export through ``<name>_step_y``: the s form is the law rearranged, so it rounds differently
+#: from the simulator's z form, and with encoders the loop hunts between counts where those last digits grow.
+#: Measured on drive_48v with the observer (65536 / 1048576 counts, delay 1): 2.4e-9 on the smooth check,
+#: 2.1e-10 on the design's own plant; 1.9e-13 with exact encoders.
+SIL_TOL_MEASURED_SFORM = 1e-8
 #: Float export, closed loop: max relative difference on u and x (measured, see the README).
 SIL_TOL_FLOAT = 5e-2
 #: Float export: metrics must agree to 3 significant digits, |a - b| <= this * |b| ...
