@@ -131,7 +131,7 @@ class SilReport:
             lines.append(f"  {k:<17} {c:<15} {py:<15} {self.metric_rel[k]:.3g}")
         if self.tol_metrics:
             lines.append(f"  metrics tolerance (3 significant digits): {self.tol_metrics:g}")
-        if any(self.metric_rel[k] for k in COMMAND_METRICS):
+        if self.tol_metrics and any(self.metric_rel[k] for k in COMMAND_METRICS):
             lines.append(
                 f"  not compared: {', '.join(COMMAND_METRICS)} (the C returns the limited voltage, not the command)"
             )
