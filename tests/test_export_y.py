@@ -231,3 +231,18 @@ def test_bad_measured_export_is_one_line_exit_2(tmp_path: Path, capsys, setting:
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and err.startswith("hgdctl: error: ") and message in err, err
     assert not out.exists()
+
+
+def test_readme_shows_the_check_of_the_encoder_export(tmp_path: Path, capsys) -> None:
+    """The README's `_step_y` check block is what `hgdctl export ... --check --surface-form z` prints."""
+    from hgdctl.app.cli import main
+
+    code = main(
+        ["export", str(DESIGNS / "drive-48v-encoders.toml"), "-o", str(tmp_path / "b"), "--check"]
+        + ["--surface-form", "z"]
+    )
+    assert code == 0
+    lines = capsys.readouterr().out.splitlines()
+    block = "\n".join(line for line in lines[1:] if not line.startswith("wrote "))
+    readme = (DESIGNS.parent / "README.md").read_text()
+    assert block in readme, "README block is stale; paste:\n" + block

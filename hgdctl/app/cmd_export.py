@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from hgdctl.app.options import add_design_arguments
+from hgdctl.app.options import add_design_arguments, ts_option
 
 REALS = ("double", "float")
 INTEGRATIONS = ("exact", "euler")
@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from hgdctl.core.output import declare, discard
 
     declare(args.out, "-o", folder=True)  # the files appear only when the export (and --check) finished
-    design = export_design(load_design(args.design, args.overrides), args.ts, args.integration)
+    design = export_design(load_design(args.design, args.overrides, also=ts_option(args.ts)), args.ts, args.integration)
     if args.target is not None:
         check_target(args.target)  # bad target or missing tools: exit 2 before anything is written
     res = export_files(design, args.out, real=args.real, surface_form=args.surface_form)

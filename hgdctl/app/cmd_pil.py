@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from hgdctl.app.options import add_design_arguments
+from hgdctl.app.options import add_design_arguments, ts_option
 
 PIL_TARGETS = ("cortex-m4f", "cortex-m7")
 #: Replayed samples by default (`hgdctl.codegen.pil.PIL_SAMPLES`; kept here so that --help stays fast).
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         declare(args.json, "--json")  # checked now, written only if the run succeeds
     check_target(args.target, args.real)  # the cross compiler and QEMU, before any work
-    design = export_design(load_design(args.design, args.overrides), args.ts)
+    design = export_design(load_design(args.design, args.overrides, also=ts_option(args.ts)), args.ts)
     report = pil_check(design, args.target, real=args.real, n=args.samples, surface_form=args.surface_form)
     print(report.summary())
     if args.json:

@@ -30,6 +30,11 @@ def add_design_arguments(p: argparse.ArgumentParser, many: bool = False) -> None
     p.add_argument("--force", action="store_true", help="allow an output to overwrite an input file (a design)")
 
 
+def ts_option(ts: float | None) -> dict | None:
+    """``--ts`` as a design key validated together with ``--set`` (an estimator needs ts > 0)."""
+    return None if ts is None else {"simulation.ts": (float(ts), "--ts")}
+
+
 def positive(option: str, value: float, unit: str = "s", example: str = "") -> float:
     """Refuse an option value that is not a positive, finite number (one-line error naming the option)."""
     if not (value > 0 and math.isfinite(value)):

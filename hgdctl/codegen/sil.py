@@ -126,12 +126,17 @@ class SilReport:
             f"{self.tol_random:g})",
             "  metric            C               Python          rel diff",
         ]
+        limited = self.metrics_py.saturated_fraction > 0  # the command differs from the applied voltage
         for k in KEYS:
             c, py = (format_value(k, getattr(m, k), 8) for m in (self.metrics_c, self.metrics_py))
-            lines.append(f"  {k:<17} {c:<15} {py:<15} {self.metric_rel[k]:.3g}")
+            if limited and k in COMMAND_METRICS:
+                c, rel = "(not kept)", "-"
+            else:
+                rel = f"{self.metric_rel[k]:.3g}"
+            lines.append(f"  {k:<17} {c:<15} {py:<15} {rel}")
         if self.tol_metrics:
             lines.append(f"  metrics tolerance (3 significant digits): {self.tol_metrics:g}")
-        if self.tol_metrics and any(self.metric_rel[k] for k in COMMAND_METRICS):
+        if limited:
             lines.append(
                 f"  not compared: {', '.join(COMMAND_METRICS)} (the C returns the limited voltage, not the command)"
             )

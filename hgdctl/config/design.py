@@ -89,21 +89,29 @@ class Design:
         text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
-    def replace(self, overrides: list[str] | dict[str, Any], source: str | None = None) -> Design:
+    def replace(
+        self,
+        overrides: list[str] | dict[str, Any],
+        source: str | None = None,
+        also: Mapping[str, tuple[Any, str]] | None = None,
+    ) -> Design:
         """Return a copy with ``section.key`` overrides applied and validated.
 
         ``source`` names where the overrides came from in error messages (default: ``--set`` for
-        ``"section.key=VALUE"`` strings, the design's own source for a mapping).
+        ``"section.key=VALUE"`` strings, the design's own source for a mapping). ``also`` maps more
+        keys to (value, source) applied in the same pass, before one validation (e.g. ``--ts``).
         """
         data = self.to_dict()
         if isinstance(overrides, dict):
             items, origin = list(overrides.items()), source or self.source
         else:
             items, origin = _parse_overrides(overrides, source or "--set"), source or "--set"
+        pairs = [(dotted, value, origin) for dotted, value in items]
+        pairs += [(dotted, value, src) for dotted, (value, src) in (also or {}).items()]
         origins = dict(self.origins)
-        for dotted, value in items:
-            _assign(data, dotted, value, origin)
-            origins[dotted] = origin
+        for dotted, value, src in pairs:
+            _assign(data, dotted, value, src)
+            origins[dotted] = src
         return from_dict(data, self.source, origins)
 
 
@@ -495,7 +503,11 @@ def _is_multiple(a: float, b: float) -> bool:
     return abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio) and round(ratio) >= 1
 
 
-def load_design(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Design:
+def load_design(
+    path: str | Path,
+    overrides: list[str] | dict[str, Any] | None = None,
+    also: Mapping[str, tuple[Any, str]] | None = None,
+) -> Design:
     """Read, validate and return a design file.
 
     Parameters
@@ -505,6 +517,9 @@ def load_design(path: str | Path, overrides: list[str] | dict[str, Any] | None =
     overrides : list of str or dict, optional
         ``"section.key=VALUE"`` strings (VALUE a TOML literal) or a mapping
         ``{"section.key": value}`` applied after reading.
+    also : mapping, optional
+        More keys as ``{"section.key": (value, source)}`` (an option such as ``--ts``), validated together
+        with ``overrides``.
 
     Returns
     -------
@@ -544,8 +559,8 @@ def load_design(path: str | Path, overrides: list[str] | dict[str, Any] | None =
     except tomllib.TOMLDecodeError as exc:
         raise DesignError(source, "", f"TOML syntax error: {exc}") from None
     design = from_dict(data, source)
-    if overrides:
-        design = design.replace(overrides)
+    if overrides or also:
+        design = design.replace(overrides or [], also=also)
     return design
 
 
