@@ -567,15 +567,7 @@ class ClosedLoop:
         code = self.library().hgd_run_sampled(
             _ptr(w0), _ptr(p), _ptr(d), n_log, m, n_sub, h, _ptr(W), _ptr(L), ctrl, ctx, ctypes.byref(rc)
         )
-        if code == 0:
-            n, samples = n_log + 1, n_log * m + 1
-        elif code > 0:
-            n, samples = code, code * m
-        else:
-            n, samples = -code, (-code - 1) * m + 1
-        status = "ok" if code == 0 and np.max(np.abs(W[:n, : self.n])) <= DIVERGENCE_BOUND else "diverged"
-        if code < 0:
-            status = f"step returned {rc.value}"
+        n, samples, status = self._external_outcome(code, W, n_log, m, rc.value)
         return self._result(W[:n], L[:n], h, status), samples, rc.value
 
     def run_external_y(
@@ -615,6 +607,12 @@ class ClosedLoop:
             *(_ptr(w0), _ptr(np.r_[mem0, 0.0]), _ptr(zc0), _ptr(p), _ptr(pm), _ptr(d), _ptr(V)),
             *(n_log, m, n_sub, h, _ptr(W), _ptr(L), _ptr(XH), ctrl, ctx, ctypes.byref(rc)),
         )
+        n, samples, status = self._external_outcome(code, W, n_log, m, rc.value)
+        result = dataclasses.replace(self._result(W[:n], L[:n], h, status), xhat=XH[:n].T.copy())
+        return result, samples, rc.value
+
+    def _external_outcome(self, code: int, W: np.ndarray, n_log: int, m: int, rc: int) -> tuple[int, int, str]:
+        """(logged rows, controller samples, status) of a run of the driver with a C controller."""
         if code == 0:
             n, samples = n_log + 1, n_log * m + 1
         elif code > 0:
@@ -623,9 +621,8 @@ class ClosedLoop:
             n, samples = -code, (-code - 1) * m + 1
         status = "ok" if code == 0 and np.max(np.abs(W[:n, : self.n])) <= DIVERGENCE_BOUND else "diverged"
         if code < 0:
-            status = f"step returned {rc.value}"
-        result = dataclasses.replace(self._result(W[:n], L[:n], h, status), xhat=XH[:n].T.copy())
-        return result, samples, rc.value
+            status = f"step returned {rc}"
+        return n, samples, status
 
     def first_measurement(self, x0: np.ndarray | None = None, noise_seed: int | None = None) -> np.ndarray:
         """The controller's measurement y at sample 0 (rad): what a C ``_init_y`` starts from."""
