@@ -360,3 +360,33 @@ def test_pil_bad_input_is_one_line(tmp_path: Path, monkeypatch, capsys) -> None:
     monkeypatch.setattr(TG, "CROSS_CC", "arm-none-eabi-gcc-missing")
     assert "arm-none-eabi-gcc-missing not found" in run("--target", "cortex-m4f", "--ts", "1e-5")
     assert "--real 'half'" in run("--target", "cortex-m4f", "--ts", "1e-5", "--real", "half")
+
+
+@needs_qemu
+def test_pil_replays_encoder_readings_through_step_y(tmp_path: Path) -> None:
+    """A design with an estimator replays encoder readings through init_y/step_y on the board (PASS within
+    PIL_ULPS), and the host build's u equals the symbolic step_y on the same readings (double z form, 1e-12)."""
+    from hgdctl.config.exporting import pil_check
+
+    d = load_design(DESIGNS / "drive-48v-encoders.toml")
+    n = 150
+    rep = pil_check(d, "cortex-m4f", real="float", n=n)
+    assert rep.passed and rep.entry == "step_y" and rep.samples == n
+    assert rep.max_ulps_u <= P.PIL_ULPS and rep.instructions_per_step["mean"] > 0
+    Y = replay_states(d, n, "double")
+    loop = closed_loop(d)
+    c = loop.sensing.steps  # the readings are whole counts of each encoder
+    assert Y.shape == (2, n) and np.allclose(Y / np.array(c)[:, None], np.round(Y / np.array(c)[:, None]), atol=1e-6)
+    exported = export_files(d, tmp_path / "e", real="double", surface_form="z")
+    (tmp_path / "host").mkdir()
+    exe = P.build(exported, TG.TARGETS["host"], Y, tmp_path / "host")
+    host = P.run_host(exe, "double", n)
+    mc = loop.measured
+    p = mc.values
+    zc = np.array(mc.init_y_function(Y[:, 0], p)).ravel()
+    u = np.zeros(n)
+    for k in range(n):
+        out = mc.step_y_function(Y[:, k], zc, p)
+        u[k], zc = float(out[0]), np.array(out[1]).ravel()
+    assert np.all(host.rc == 0)
+    assert np.max(np.abs(host.u - u)) <= 1e-12 * np.max(np.abs(u))

@@ -8,6 +8,8 @@ sampled-data simulation logged at every sample (the design-level call,
 `hgdctl.config.exporting.pil_check`, runs the design's controller on the smooth plant: no
 friction, no backlash), with seeded Gaussian measurement noise so that s leaves the linear
 range of tanh, rounded to the export's real type so that both builds read identical numbers.
+An export with an estimator replays instead the encoder readings of its loop (`replay_measurements`)
+through ``<name>_init_y``/``<name>_step_y``.
 
 Instructions per step are counted exactly between the harness's marker functions around each
 ``<name>_step`` call, minus an empty marker pair: by a small TCG plugin (each executed block adds
@@ -122,6 +124,8 @@ class PilReport:
     noise: float = PIL_NOISE
     seconds: float = 0.0
     libraries: list[str] = field(default_factory=list)
+    entry: str = "step"
+    """The replayed entry point: ``step`` (states) or ``step_y`` (encoder readings through the estimator)."""
 
     def to_dict(self) -> dict:
         """Return the JSON record."""
@@ -133,8 +137,8 @@ class PilReport:
         verdict = "PASS" if self.passed else "FAIL"
         return "\n".join(
             [
-                f"{self.name} on {self.target} ({self.real}, surface form {self.surface_form}): PIL {verdict} over "
-                f"{self.samples} samples against the host build, {self.seconds:.1f} s",
+                f"{self.name} on {self.target} ({self.real}, surface form {self.surface_form}): PIL {verdict} of "
+                f"{self.entry} over {self.samples} samples against the host build, {self.seconds:.1f} s",
                 f"  u: max abs diff {self.max_abs_diff_u:.3g} V, rel {self.max_rel_diff_u:.3g}, "
                 f"{self.max_ulps_u:.3g} ulp (tolerance {self.tolerance_ulps} ulp)",
                 f"  s: max abs diff {self.max_abs_diff_s:.3g}, rel {self.max_rel_diff_s:.3g}, "
@@ -176,8 +180,33 @@ def replay_states(loop: ClosedLoop, real: str = "double", seed: int = PIL_SEED) 
     return X.astype(np.float32 if real == "float" else np.float64).astype(float)
 
 
-def data_c(name: str, real: str, X: np.ndarray) -> str:
-    """Return pil_data.c (``templates/pil_data.c.in``): the states as a constant array of the export's real type."""
+def replay_measurements(loop: ClosedLoop, real: str = "double") -> np.ndarray:
+    """Return the encoder readings (ny x samples) a loop with sensing gave its controller, exactly representable in
+    ``real``: the loop's run logged at every sample, read through its own encoders (counts, noise, delay).
+
+    The readings are what the firmware's ``<name>_step_y`` receives; the encoders' counts and noise take the
+    place of `replay_states`'s added noise.
+    """
+    sim, sensing = loop.simulation, loop.sensing
+    if sensing is None:
+        raise HgdctlError(f"{loop.source}: estimator.kind: a measurement replay needs a design with an estimator")
+    res = loop.run(warn=False)
+    n = round(sim.horizon / sim.ts) + 1
+    if res.status != "ok" or res.states.shape[1] != n:
+        raise HgdctlError(f"{loop.source}: the replayed closed loop did not run ({res.status})")
+    V = loop.noise()
+    mem = sensing.initial_memory(res.states[:, 0], V[0])
+    Y = np.zeros((sensing.ny, n))
+    for k in range(n):
+        y, nxt = loop.sense_function(res.states[:, k], V[k], mem if mem.size else np.zeros((0, 1)))
+        Y[:, k] = np.array(y, dtype=float).ravel()
+        mem = np.array(nxt, dtype=float).ravel()
+    return Y.astype(np.float32 if real == "float" else np.float64).astype(float)
+
+
+def data_c(name: str, real: str, X: np.ndarray, measured: bool = False) -> str:
+    """Return pil_data.c (``templates/pil_data.c.in``, or ``pil_data_y.c.in`` for readings): a constant array of
+    the export's real type."""
 
     def lit(v: float) -> str:
         text = repr(float(v))
@@ -186,19 +215,25 @@ def data_c(name: str, real: str, X: np.ndarray) -> str:
         return floatc.float_literal(text) if real == "float" else text
 
     rows = ",\n".join("  {" + ", ".join(lit(v) for v in X[:, k]) + "}" for k in range(X.shape[1]))
-    return render("hgdctl.codegen", "pil_data.c.in", name=name, NAME=name.upper(), n=X.shape[1], rows=rows)
+    template = "pil_data_y.c.in" if measured else "pil_data.c.in"
+    return render("hgdctl.codegen", template, name=name, NAME=name.upper(), n=X.shape[1], rows=rows)
 
 
 # -- building and running ------------------------------------------------------------------------
 def build(exported: ExportResult, t: TG.Target, X: np.ndarray, work: Path) -> Path:
-    """Write the harness and the data next to the export's files in ``work``; build the image (or host program)."""
+    """Write the harness and the data next to the export's files in ``work``; build the image (or host program).
+
+    ``X`` holds states (n x samples) for a state-input export, encoder readings (ny x samples) for one with an
+    estimator, whose harness calls ``<name>_init_y``/``<name>_step_y``.
+    """
     name, real = exported.name, exported.real
     for f in ("header", "source"):
         src = exported.files[f]
         (work / src.name).write_text(src.read_text())
     platform = TG.platform_files(t, work)
+    measured = exported.ny > 0  # replay encoder readings through init_y/step_y
     main = TG.write(
-        "pil_main.c.in",
+        "pil_main_y.c.in" if measured else "pil_main.c.in",
         work / "pil_main.c",
         name=name,
         NAME=name.upper(),
@@ -207,7 +242,7 @@ def build(exported: ExportResult, t: TG.Target, X: np.ndarray, work: Path) -> Pa
         out_file=OUT_FILE,
     )
     data = work / "pil_data.c"
-    data.write_text(data_c(name, real, X))
+    data.write_text(data_c(name, real, X, measured))
     out = work / ("pil.elf" if t.cross else "pil_host")
     return TG.link(t, real, [*platform, main, data, work / f"{name}.c"], out)
 
@@ -428,6 +463,7 @@ def check(exported: ExportResult, t: TG.Target, X: np.ndarray, epsilon: float = 
         counting=method,
         seconds=time.perf_counter() - start,
         libraries=size.functions,
+        entry="step_y" if exported.ny > 0 else "step",
     )
 
 

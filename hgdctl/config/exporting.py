@@ -160,8 +160,12 @@ def replay_loop(design: Design, n: int = pil.PIL_SAMPLES) -> ClosedLoop:
 
 
 def replay_states(design: Design, n: int = pil.PIL_SAMPLES, real: str = "double", seed: int = pil.PIL_SEED):
-    """The states (nx x n) a PIL run of ``design`` replays (`replay_loop`, `hgdctl.codegen.pil.replay_states`)."""
-    return pil.replay_states(replay_loop(design, n), real, seed)
+    """What a PIL run of ``design`` replays (`replay_loop`): the states (nx x n, `hgdctl.codegen.pil.replay_states`),
+    or for a design with an estimator the encoder readings (ny x n, `hgdctl.codegen.pil.replay_measurements`)."""
+    loop = replay_loop(design, n)
+    if loop.measured is not None:
+        return pil.replay_measurements(loop, real)
+    return pil.replay_states(loop, real, seed)
 
 
 def target_report(design: Design, exported: ExportResult, target: str) -> TG.TargetReport:
