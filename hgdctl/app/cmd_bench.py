@@ -12,7 +12,7 @@ import subprocess
 import sys
 import time
 
-from hgdctl.app.options import add_design_arguments, count, positive
+from hgdctl.app.options import DEFAULT_EXPORT_TS, add_design_arguments, count, positive
 from hgdctl.core.errors import HgdctlError
 
 #: Target of ``hgdctl --help`` (s): a help screen should come back faster than a person notices.
@@ -76,8 +76,16 @@ def _montecarlo(args: argparse.Namespace) -> int:
     return bench_montecarlo(args)
 
 
+def _surface_precision(args: argparse.Namespace) -> int:
+    positive("--ts", args.ts, "s", "1e-5")
+    from hgdctl.app.precision import surface_precision, table
+
+    print(table(surface_precision(args.ts)))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``bench`` with its ``sim``, ``export``, ``montecarlo`` and ``cli`` subcommands."""
+    """Add ``bench`` with its ``sim``, ``export``, ``montecarlo``, ``surface-precision`` and ``cli`` subcommands."""
     p = sub.add_parser(
         "bench",
         help="speed benchmarks, printed as ratios against same-run baselines",
@@ -151,6 +159,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     b.add_argument("--no-dask", action="store_true", help="skip the Dask measurement")
     b.set_defaults(handler=_montecarlo)
+
+    b = bsub.add_parser(
+        "surface-precision",
+        help="float against double s of the exported QISMC, identity against Lyapunov surface weight",
+        description=(
+            "Export the paper scenarios' controllers (paper-qismc with and without Delta A, Delta B, lqr-qismc; "
+            "surface weight identity and lyapunov, z form, and the identity's s form) in double and float, replay "
+            "each design's double sampled-data run through both C steps and print the error of s."
+        ),
+    )
+    b.add_argument(
+        "--ts",
+        type=float,
+        default=DEFAULT_EXPORT_TS,
+        metavar="SECONDS",
+        help="sampling period of designs without one (default %(default)s)",
+    )
+    b.set_defaults(handler=_surface_precision)
 
     b = bsub.add_parser(
         "cli",
