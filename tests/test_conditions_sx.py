@@ -110,3 +110,35 @@ def test_a_general_quadratic_form_is_refused() -> None:
     x = ca.SX.sym("x", 2)
     with pytest.raises(W.Unreducible, match="not a multiple of I"):
         W.maximize(ca.sqrt(x[0] ** 2 + 2 * x[1] ** 2), x, 1.0)
+
+
+#: The level-set bracket of Gamma closes to this, relative (rounding of b - x'g = sigma + |t| - t at large |t|).
+RATIO_RTOL = 1e-9 * (1 + 1e-6)
+
+
+def _gamma_cases():
+    yield from CASES
+    cl = closed_loop(load_design(DESIGNS / "paper-qismc.toml", []))  # the paper's zeta0 = zeta1 = 0
+    yield "paper-zeta0", cl.plant, cl.controller, 2600.0
+
+
+GAMMA_CASES = list(_gamma_cases())
+
+
+@pytest.mark.parametrize(("name", "plant", "ctrl", "R"), GAMMA_CASES, ids=[c[0] for c in GAMMA_CASES])
+def test_level_set_bracket_of_gamma_holds_the_closed_form(name, plant, ctrl, R) -> None:
+    """worstcase.maximize_ratio / minimize_ratio on (b - ds/dx g) / (b + ds/dx Delta g) against the hand extremes."""
+    from verify_closed_forms import _gamma_extremes
+
+    from hgdctl.analysis.verify import gains_of
+
+    e = C.derive(plant, ctrl)
+    lin = ca.Function("lin", [e.x], [ca.gradient(e.g_s, e.x), ca.gradient(e.dg_s, e.x)])
+    g_s, dg_s = (np.array(v, dtype=float).ravel() for v in lin(np.zeros(plant.n)))
+    gmin, _, gmax, _ = _gamma_extremes(g_s, dg_s, gains_of(ctrl.law, 1.0, 1.0), R)
+    num, den = e.b - e.g_s, e.b + e.dg_s
+    for b, want in ((W.maximize_ratio(num, den, e.x, R), gmax), (W.minimize_ratio(num, den, e.x, R), gmin)):
+        assert b.method.startswith("level set")
+        assert b.lo <= want * (1 + POINT_RTOL) and want <= b.hi * (1 + POINT_RTOL)
+        assert b.hi - b.lo <= RATIO_RTOL * abs(want)
+        assert np.linalg.norm(b.x_lo) <= R

@@ -166,11 +166,14 @@ def reduce(f: ca.SX, x: ca.SX) -> Reduced:
     )
     z = ca.vertcat(rho, tau)
     G = ca.Function("G", [z], [g])
-    try:
-        grad = ca.Function("dG", [z], [ca.gradient(g, z)])
-        interval(grad, [(np.zeros(1), np.zeros(1))] * z.numel())  # supported by the interval rules?
-    except Unreducible:
-        grad = None
+    grad: ca.Function | None = None
+    # The gradient encloses G's slopes (mean-value form, monotonicity) only where G is continuous: not with sign.
+    if all(G.instruction_id(i) != ca.OP_SIGN for i in range(G.n_instructions())):
+        try:
+            grad = ca.Function("dG", [z], [ca.gradient(g, z)])
+            interval(grad, [(np.zeros(1), np.zeros(1))] * z.numel())  # supported by the interval rules?
+        except Unreducible:
+            grad = None
     return Reduced(G, grad, directions)
 
 
@@ -278,6 +281,22 @@ def _enclose(red: Reduced, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.fmin(nat, np.where(np.isnan(mv), np.inf, mv))
 
 
+def _monotone(red: Reduced, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each box shrunk to its face where G is largest in every variable whose slope has one sign over the box.
+
+    G is continuous and piecewise smooth (its gradient exists where no |.| or min/max switches, and the
+    gradient's enclosure holds the one-sided slopes there), so a slope enclosure >= 0 over a box puts the
+    box's maximum on its upper face in that variable, <= 0 on its lower face: the monotonicity test of
+    interval branch and bound. On the collapsed faces the enclosures are tight (a point: rounding only).
+    """
+    if red.grad is None:
+        return lo, hi
+    dlo, dhi = interval(red.grad, [(lo[:, i], hi[:, i]) for i in range(lo.shape[1])])
+    up = dlo.T >= 0  # nan compares False: no conclusion
+    down = (dhi.T <= 0) & ~up
+    return np.where(up, hi, lo), np.where(down, lo, hi)
+
+
 def _split_dims(red: Reduced, lo: np.ndarray, hi: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """The dimension to bisect in each box: largest |dG/dz_i| times width where finite, else relative width."""
     rel = (hi - lo) / scale
@@ -301,8 +320,11 @@ def to_state(red: Reduced, point: np.ndarray, n: int, along: np.ndarray | None =
     return rho * (tau * v + math.sqrt(max(0.0, 1.0 - tau * tau)) * w)
 
 
-def _branch_and_bound(red: Reduced, R: float) -> tuple[float, float, np.ndarray, int]:
-    """(lo, hi, argmax point, iterations) of G over the reduced domain; lo is G at a reduced point."""
+def _branch_and_bound(red: Reduced, R: float, below: float | None = None) -> tuple[float, float, np.ndarray, int]:
+    """(lo, hi, argmax point, iterations) of G over the reduced domain; lo is G at a reduced point.
+
+    With ``below``, boxes whose upper end is <= below are closed too: hi <= below proves sup G <= below.
+    """
     k = len(red.directions)
     # rho in geometric slabs [0, R 2^-SLABS], ..., [R/2, R]: near rho = 0 every t is small in absolute terms
     edges = np.concatenate([[0.0], R * 2.0 ** -np.arange(SLABS, -1, -1)])
@@ -315,6 +337,7 @@ def _branch_and_bound(red: Reduced, R: float) -> tuple[float, float, np.ndarray,
     corners = np.array(np.meshgrid(*[[0.0, 1.0]] * (k + 1), indexing="ij")).reshape(k + 1, -1).T
     it = 0
     for it in range(1, MAX_ITER + 1):
+        lo, hi = _monotone(red, lo, hi)
         fhi = _enclose(red, lo, hi)
         pts = np.concatenate([0.5 * (lo + hi)] + [lo + c * (hi - lo) for c in corners])
         vals = np.array(red.G.map(pts.shape[0])(pts.T)).ravel()
@@ -325,6 +348,8 @@ def _branch_and_bound(red: Reduced, R: float) -> tuple[float, float, np.ndarray,
             best, best_pt = float(vals[i]), pts[i].copy()
         tol = BRACKET_RTOL * max(abs(best), BRACKET_ATOL)
         live = fhi > best + tol
+        if below is not None:
+            live &= fhi > below
         if np.any(~live):
             bound = max(bound, float(fhi[~live].max()))
         if not np.any(live):
@@ -392,4 +417,44 @@ def maximize(f: ca.SX, x: ca.SX, R: float, along: np.ndarray | None = None, nlp:
 def minimize(f: ca.SX, x: ca.SX, R: float, nlp: bool | None = None) -> Bracket:
     """Certified bracket of inf f over ||x|| <= R, as [lo, hi] of the infimum (x at hi: a point where f = hi)."""
     b = maximize(-f, x, R, nlp=nlp)
+    return Bracket(-b.hi, -b.lo, b.x_lo, b.method)
+
+
+#: Relative gaps tried, in order, for the upper end of a ratio's bracket (`maximize_ratio`).
+RATIO_GAPS = (BRACKET_RTOL, 1e-12, 1e-11, 1e-10, 3e-10, 1e-9)
+
+
+def maximize_ratio(num: ca.SX, den: ca.SX, x: ca.SX, R: float) -> Bracket:
+    """Certified bracket of sup num/den over ||x|| <= R, for den > 0 there (a level-set test).
+
+    Interval arithmetic on a quotient whose numerator and denominator share a large |v'x| loses the
+    cancellation (the enclosure of (1 + |t| - t) / (1 + |t|) over t in [0, T] reaches 1 + T). So the
+    upper end is proved as a level instead: den > 0 (certified minimum), and for gamma slightly above
+    the lower end, sup (num - gamma den) <= 0 by the branch and bound, whose operand has no quotient
+    and whose slopes have one sign on each side of t = 0. The lower end is num/den at a point of the
+    region (the reduced maximiser of the quotient, or ipopt). Gaps `RATIO_GAPS` are tried in turn; if none
+    is proved, the quotient's own branch and bound (`maximize`) is the answer.
+    """
+    f = num / den
+    dmin = minimize(den, x, R)
+    base = maximize(f, x, R, nlp=True)
+    if not dmin.lo > 0:
+        return base
+    lo = base.lo
+    for gap in RATIO_GAPS:
+        gamma = lo + gap * max(abs(lo), BRACKET_ATOL)
+        red = reduce(num - gamma * den, x)
+        _, hi, _, iters = _branch_and_bound(red, R, below=0.0)
+        if hi <= 0.0:
+            how = (
+                f"level set: den >= {dmin.lo:.6g} > 0 certified, sup (num - gamma den) <= 0 at gamma = lo (1 + "
+                f"{gap:g}) by interval branch and bound ({iters} rounds) on its reduction; lower end f(x) at a point"
+            )
+            return Bracket(lo, max(gamma, base.lo), base.x_lo, how)
+    return base
+
+
+def minimize_ratio(num: ca.SX, den: ca.SX, x: ca.SX, R: float) -> Bracket:
+    """Certified bracket of inf num/den over ||x|| <= R (den > 0), as [lo, hi] of the infimum (x at hi)."""
+    b = maximize_ratio(-num, den, x, R)
     return Bracket(-b.hi, -b.lo, b.x_lo, b.method)
