@@ -202,3 +202,23 @@ def test_every_design_compiles_strictly_with_gcc_and_clang(tmp_path: Path, cc: s
                 [cc, *STRICT_FLAGS, "-c", str(res.files[key]), "-o", str(obj)], capture_output=True, text=True
             )
             assert proc.returncode == 0 and proc.stderr == "", (cc, name, real, key, proc.stderr)
+
+
+def test_two_loads_of_one_export_share_their_state_type(tmp_path: Path) -> None:
+    """Loading the same export twice (one cached library) leaves the first loader usable: same results."""
+    import ctypes
+
+    from hgdctl.codegen.export import CompiledExport
+
+    res = export_files(load_design(DESIGNS / "paper-smc.toml"), tmp_path / "e", ts=1e-5)
+    first = CompiledExport(res)
+    second = CompiledExport(res)
+    assert first.State is second.State
+    outs = []
+    for c in (first, second, first):
+        st, u = c.State(), c.real(0.0)
+        x = (c.real * c.nx)(0.0, 0.0, 0.05, 0.0)
+        assert c.init_fn(ctypes.byref(st), x) == 0
+        assert c.step_fn(ctypes.byref(st), x, ctypes.byref(u)) == 0
+        outs.append(u.value)
+    assert outs[0] == outs[1] == outs[2]

@@ -22,6 +22,7 @@ files are byte for byte those of a state-input export.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import json
 import re
@@ -484,6 +485,7 @@ def export(
 
 
 # -- loading an export --------------------------------------------------------------------
+@functools.lru_cache(maxsize=None)  # one class per layout: two loads of one library bind the same argument types
 def state_struct(real: str, form: str = "z", nx: int = 0, ne: int = 0) -> type[ctypes.Structure]:
     """Return the ctypes mirror of ``<name>_state`` (from the same field list as the header).
 
