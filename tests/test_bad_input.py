@@ -491,8 +491,18 @@ CASES = [
     ),
     Case(
         "estimator-continuous",
-        ("simulate", "drive-48v-encoders", "--set", "simulation.ts=0"),
+        (
+            "simulate",
+            "drive-48v-encoders",
+            *("--set", "simulation.ts=0", "--set", "sensing.delay=0"),
+            *("--set", "sensing.motor_cpr=0", "--set", "sensing.load_cpr=0"),
+        ),
         ("--set: estimator.kind: 'observer' reads encoders every sample; set simulation.ts > 0",),
+    ),
+    Case(
+        "sensing-continuous",
+        ("simulate", *D, "--set", "sensing.load_cpr=4096"),
+        ("sensing: encoders are read once per sample; set simulation.ts > 0",),
     ),
     Case(
         "estimator-kalman-q",

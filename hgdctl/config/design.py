@@ -450,6 +450,13 @@ def _validate_sensing(d: Design, nx: int) -> None:
     _need(min(se.noise) >= 0, d, "sensing.noise", f"standard deviations must be >= 0 (rad), got {list(se.noise)}")
     _need(se.delay in (0, 1), d, "sensing.delay", f"must be 0 or 1 (whole samples), got {se.delay}")
     _need(se.seed >= 0, d, "sensing.seed", f"must be a non-negative integer, got {se.seed}")
+    _need(
+        se.exact or ts > 0,
+        d,
+        "sensing",
+        "encoders are read once per sample; set simulation.ts > 0 (a continuous-time design reads the exact state)",
+        ("simulation.ts",),
+    )
     if es.kind == "state":  # the exact state: [sensing] is not read (so one file compares estimators)
         return
     _need(
