@@ -55,7 +55,12 @@ LSODA_POINTS = 4
 #: Sampled-data LSODA reference: dense-output points per sample period for the peaks of e.
 LSODA_SAMPLE_POINTS = 32
 #: Sampled-data designs: (design, horizon vs the tight run, horizon vs LSODA) in s (chaotic beyond, see above).
-SAMPLED_HORIZONS = [("lqr-qismc", 0.015, 0.005), ("place-qismc", 0.002, 0.002)]
+SAMPLED_HORIZONS = [
+    ("lqr-qismc", 0.015, 0.005),
+    ("place-qismc", 0.002, 0.002),
+    ("drive-48v", 0.02, 0.01),
+    ("drive-48v-encoders", 0.02, 0.01),  # quantized readings: over the transient (README, Encoders)
+]
 #: Linear plant vs expm: relative to each state's peak, at the default rtol (3e-7) and at rtol 1e-10.
 EXPM_RTOL_DEFAULT = 2e-6
 EXPM_RTOL_TIGHT = 1e-9
@@ -146,10 +151,24 @@ def _lsoda_sampled(cl) -> Metrics:  # noqa: ANN001 - ClosedLoop
     assert not np.any(cl.plant.disturbance_sequence(n_log, sim.log_period))
     output = cl.plant.output_function()
     x, z = np.r_[x0, 0.0, 0.0], cl.z0(x0, p)
-    logged, us, es = [], [], []
+    if cl.measured is not None:  # encoders and an estimator: the loop's own symbolic measured step
+        V = cl.noise()
+        z = np.r_[cl.measured_start(x0, p, V)]
+
+        def step(xk, zk, k):  # noqa: ANN001, ANN202
+            out = cl.measured_step(xk, zk, pc, V[k])
+            return float(out[0]), np.array(out[1]).ravel(), float(out[5])
+    else:
+
+        def step(xk, zk, k):  # noqa: ANN001, ANN202
+            u, z_next, _, _, _, u_cmd = (float(v) for v in cl.controller.step_function(xk, zk, pc))
+            return u, z_next, u_cmd
+
+    logged, us, ucs, es = [], [], [], []
     for k in range(n_log * m + 1):
-        u, z_next, _, _, _, u_cmd = (float(v) for v in cl.controller.step_function(x[:n], z, pc))
+        u, z_next, u_cmd = step(x[:n], z, k)
         us.append(u)
+        ucs.append(u_cmd)
         if k % m == 0:
             logged.append((x.copy(), u, u_cmd))
         if k == n_log * m:
@@ -172,8 +191,8 @@ def _lsoda_sampled(cl) -> Metrics:  # noqa: ANN001 - ClosedLoop
     e = np.array(output.map(X.shape[1])(X[:n])).ravel()
     u, u_cmd = np.array([row[1] for row in logged]), np.array([row[2] for row in logged])
     tl = np.arange(n_log + 1) * sim.log_period
-    allu, alle = np.array(us), np.concatenate([*es, e])
-    mx, mn = np.array([allu.max(), allu.max(), alle.max()]), np.array([allu.min(), allu.min(), alle.min()])
+    allu, allc, alle = np.array(us), np.array(ucs), np.concatenate([*es, e])
+    mx, mn = np.array([allu.max(), allc.max(), alle.max()]), np.array([allu.min(), allc.min(), alle.min()])
     peaks = Peaks(("u", "u_cmd", "e"), mx, mn, np.zeros(3), np.zeros(3), LSODA_SAMPLE_POINTS)
     mm = regulation_metrics(tl, e, u, X[n, -1], X[n + 1, -1], sim.log_period, u_cmd)
     return with_true_peaks(mm, peaks, float(e[0]))
