@@ -33,7 +33,7 @@ from numbers import Integral, Real
 import casadi as ca
 import numpy as np
 
-from hgdctl.core.cbuild import build_library
+from hgdctl.core.cbuild import build_library, flatten
 from hgdctl.core.errors import HgdctlError
 from hgdctl.sim.events import KIND_CODES, Locked, lock_modes
 from hgdctl.sim.rkcode import render_source
@@ -173,6 +173,35 @@ def _concat_outputs(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, sym, [out])
 
 
+def _c_functions(rhs: ca.Function, outputs: ca.Function, switching: Locked | None) -> list[ca.Function]:
+    """The model's Functions as the engine's C calls them, common subexpressions merged across each one's outputs.
+
+    ``ad_rhs`` (a stage), ``ad_rhs_y`` (the same and the outputs at that point: a step's last stage is its end)
+    and ``ad_out``; with switching functions ``ad_rhs_m`` (a stage, modes held), ``ad_rhs_my`` (wdot, g, y),
+    ``ad_g_m`` (g alone: event location) and ``ad_out_m``. Every one computes the same operations as the
+    Functions it is made of (the merge only drops repeats), so the values are the same to the last bit.
+    """
+    w, p = rhs.sx_in()
+    wd, y = rhs.call([w, p])[0], outputs.call([w, p])[0]
+    fns = [
+        rhs,
+        flatten("ad_rhs_y", ca.Function("ad_rhs_y", [w, p], [wd, y], ["w", "p"], ["wdot", "y"]), joint=True),
+        flatten("ad_out", ca.Function("ad_out", [w, p], [y], ["w", "p"], ["y"])),
+    ]
+    if switching is not None:
+        w, p, m = switching.rhs.sx_in()
+        wd, g = switching.rhs.call([w, p, m])
+        y = switching.outputs.call([w, p, m])[0]
+        args, names = [w, p, m], ["w", "p", "m"]
+        fns += [
+            flatten("ad_rhs_m", ca.Function("ad_rhs_m", args, [wd], names, ["wdot"])),
+            flatten("ad_rhs_my", ca.Function("ad_rhs_my", args, [wd, g, y], names, ["wdot", "g", "y"]), joint=True),
+            flatten("ad_g_m", ca.Function("ad_g_m", args, [g], names, ["g"])),
+            flatten("ad_out_m", ca.Function("ad_out_m", args, [y], names, ["y"])),
+        ]
+    return fns
+
+
 def _ptr(a: np.ndarray) -> ctypes._Pointer:
     return a.ctypes.data_as(_DBL)
 
@@ -273,11 +302,10 @@ class AdaptiveLoop(_Engine):
             self.switching = None
 
     def _functions(self) -> tuple[list[ca.Function], dict[str, int | str], str, str]:
-        fns = [self.rhs, self.outputs]
-        sizes: dict[str, int | str] = {"NW": self.nw, "NQ": self.npar, "NY": self.ny}
         sw = self.switching
+        fns = _c_functions(self.rhs, self.outputs, sw)
+        sizes: dict[str, int | str] = {"NW": self.nw, "NQ": self.npar, "NY": self.ny}
         if sw is not None:
-            fns += [sw.rhs, sw.outputs]
             sizes |= {"NE": sw.count, "AD_KINDS": "{" + ", ".join(str(KIND_CODES[k]) for k in sw.kinds) + "}"}
         return fns, sizes, "hgdad", ""
 
@@ -444,7 +472,7 @@ class SampledLoop(_Engine):
         )
         sizes = {"NW": self.nx, "NQ": self.npar + self.nu, "NY": self.ny, "NU": self.nu, "NZ": self.nz}
         sizes |= {"NXC": self.nxc, "NCO": self.nco, "NV": self.nv}
-        return [self.rhs, self.outputs, self.controller], sizes, "hgdads", wrapper
+        return [*_c_functions(self.rhs, self.outputs, None), self.controller], sizes, "hgdads", wrapper
 
     def run(
         self,

@@ -42,7 +42,7 @@ def render_method(tab: Tableau) -> str:
     for i in range(1, s):
         target = "y1" if i == s - 1 else ("ys" if i == s - 2 else "yt")
         stages.append(f"    for (int n = 0; n < NW; ++n) {target}[n] = y[n] + h * ({_combination(tab.a[i, :i])});")
-        stages.append(f"    ad_f(c, {target}, q, K[{i}]);")
+        stages.append(f"    {'ad_f_end' if i == s - 1 else 'ad_f'}(c, {target}, q, K[{i}]);")
     weights = []
     for i in range(s):
         d = tab.dense[i]
