@@ -105,3 +105,54 @@ def test_event_location_keeps_the_converged_answer_and_cuts_rejected_steps(kind:
         assert abs(c - b) <= (PEAK_RTOL if k in PEAK_KEYS else METRIC_RTOL) * abs(b), (k, c, b)
     assert on.stats.events > 0 and off.stats.events == 0
     assert on.stats.rejected_fraction < (1 - REJECTED_CUT) * off.stats.rejected_fraction
+
+
+#: The hand-written C of the paper's QISMC loop (the benchmarks' baseline) with its own event location against
+#: the engine's: the same algorithm, so the same steps and events (a few of 17 000 may differ by rounding) and
+#: ∫e²dt to rounding-level accumulations (measured 1.5e-10).
+HAND_STEPS_RTOL, HAND_INT_E2_RTOL = 1e-3, 1e-8
+
+
+def test_the_hand_written_baseline_locates_the_same_events_as_the_engine() -> None:
+    from hgdctl.app.bench import hand_adaptive, handwritten_library, handwritten_parameters
+
+    cl = closed_loop(load_design("designs/paper-qismc.toml", ["simulation.horizon=0.05"]))
+    sim = cl.simulation
+    on = cl.run()
+    x0 = np.array(sim.x0)
+    w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
+    out, st = hand_adaptive(handwritten_library(), w0, handwritten_parameters(cl), sim.horizon, sim, events=True)
+    assert on.stats.events > 100
+    assert st[3] == pytest.approx(on.stats.events, rel=HAND_STEPS_RTOL)
+    assert st[0] == pytest.approx(on.stats.accepted, rel=HAND_STEPS_RTOL)
+    assert st[1] == pytest.approx(on.stats.rejected, rel=10 * HAND_STEPS_RTOL, abs=2)
+    assert out[6] == pytest.approx(on.int_e2, rel=HAND_INT_E2_RTOL)
+
+
+#: drive-48v's steady-state error (8e-8 rad, 1e-4 of its overshoot) is where Karnopp friction holds the inertias:
+#: a knife edge. Measured: 8.45e-8 without events at the default rtol, 7.80e-8 with them at 3e-7 and 1e-9,
+#: 8.29e-8 / 8.28e-8 at 1e-11 without / with; every other metric of the run with events is within 3e-8.
+STUCK_RTOL = 0.1
+
+
+def test_sampled_data_event_location_keeps_the_converged_answer_and_removes_rejected_steps() -> None:
+    """drive-48v (ts = 1e-4 s): friction and dead zone switch inside the sample periods."""
+    cl = closed_loop(load_design("designs/drive-48v.toml"))
+    sim = cl.simulation
+    assert sim.ts > 0
+
+    def run(events: bool, rtol: float, atol: float):  # noqa: ANN202 - SimResult
+        s = Settings(sim.tableau, rtol, atol, sim.max_step, sim.max_attempts, sampled_events=events)
+        return cl.run_adaptive(None, None, None, s)
+
+    tight = metrics(run(False, 1e-11, 1e-13))
+    on, off = run(True, sim.rtol, sim.atol), run(False, sim.rtol, sim.atol)
+    m_on = metrics(on)
+    for k in KEYS:
+        a, c = getattr(tight, k), getattr(m_on, k)
+        if a == c:
+            continue
+        tol = STUCK_RTOL if k == "steady_state_error" else PEAK_RTOL if k in PEAK_KEYS else METRIC_RTOL
+        assert abs(c - a) <= tol * abs(a), (k, c, a)
+    assert on.stats.events > 0 and off.stats.events == 0
+    assert on.stats.rejected_fraction < (1 - REJECTED_CUT) * off.stats.rejected_fraction

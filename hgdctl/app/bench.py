@@ -1,7 +1,8 @@
 """``hgdctl bench``: speed measured as ratios against baselines run in the same process.
 
 ``bench sim`` times the paper's QISMC closed loop (0.2 s) at default accuracy (the adaptive
-method) against: the same method and model written by hand in C (``templates/handwritten_loop.c.in``),
+method) against: the same method, event location and model written by hand in C
+(``templates/handwritten_loop.c.in``, also without event location against hgdctl without it),
 fixed RK4 at the largest step whose metrics are as accurate, and `control.input_output_response`
 (RK45 at rtol 1e-8, the same CasADi right-hand side). ``bench export`` times the exported step
 against a hand-written C QISMC law (``templates/bench_export.c.in``); ``bench montecarlo`` the
@@ -31,12 +32,13 @@ _DBL = ctypes.POINTER(ctypes.c_double)
 
 def handwritten_library() -> ctypes.CDLL:
     """Return the compiled hand-written C closed loop (``hw_run(w0, prm, n, h, out)``, RK4, and
-    ``hw_run_adaptive(w0, prm, t_end, rtol, atol, hmax, max_steps, out, stats)``, Tsitouras 5(4))."""
+    ``hw_run_adaptive(w0, prm, t_end, rtol, atol, hmax, max_steps, events, out, stats)``, Tsitouras 5(4)
+    with or without event location)."""
     lib = build_library(template("hgdctl.app", "handwritten_loop.c.in").template, "hgdhand")
     lib.hw_run.restype = ctypes.c_int
     lib.hw_run.argtypes = [_DBL, _DBL, ctypes.c_long, ctypes.c_double, _DBL]
     lib.hw_run_adaptive.restype = ctypes.c_int
-    lib.hw_run_adaptive.argtypes = [_DBL, _DBL, *(ctypes.c_double,) * 4, ctypes.c_long, _DBL, _DBL]
+    lib.hw_run_adaptive.argtypes = [_DBL, _DBL, *(ctypes.c_double,) * 4, ctypes.c_long, ctypes.c_int, _DBL, _DBL]
     return lib
 
 
@@ -57,13 +59,19 @@ def handwritten_parameters(cl) -> np.ndarray:  # noqa: ANN001 - ClosedLoop
     ].astype(float)
 
 
-def _best(fn, repeat: int) -> float:
+def _best(fn, repeat: int, clock=time.perf_counter) -> float:  # noqa: ANN001 - a clock function
     times = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        times.append(time.perf_counter() - t)
+        times.append(clock() - t)
     return min(times)
+
+
+#: ``bench sim`` times hgdctl, the hand-written C and RK4 (single-threaded C calls in this process) by the
+#: process's CPU time: on a shared machine a long run (RK4's 0.3 s) is interrupted by other jobs far more
+#: often than a 7 ms one, which wall time would count against the short run's baseline.
+CPU = time.process_time
 
 
 #: Metrics compared between integrators that both log them the same way (RK4 has no true peaks).
@@ -83,10 +91,11 @@ def _metric_error(a: Any, b: Any, keys: tuple[str, ...]) -> float:
 
 
 def hand_adaptive(
-    lib: ctypes.CDLL, w0: np.ndarray, prm: np.ndarray, horizon: float, sim: Any
+    lib: ctypes.CDLL, w0: np.ndarray, prm: np.ndarray, horizon: float, sim: Any, events: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One run of the hand-written adaptive loop at the design's tolerances: final state, [accepted, rejected, rhs]."""
-    out, st = np.zeros(7), np.zeros(3)
+    """One run of the hand-written adaptive loop at the design's tolerances, with hgdctl's event location or
+    without: final state, [accepted, rejected, rhs evaluations, events]."""
+    out, st = np.zeros(7), np.zeros(4)
     code = lib.hw_run_adaptive(
         w0.ctypes.data_as(_DBL),
         prm.ctypes.data_as(_DBL),
@@ -95,6 +104,7 @@ def hand_adaptive(
         sim.atol,
         sim.max_step,
         sim.max_attempts,
+        int(events),
         out.ctypes.data_as(_DBL),
         st.ctypes.data_as(_DBL),
     )
@@ -128,7 +138,8 @@ def bench_sim(args: argparse.Namespace) -> int:
     t = time.perf_counter()
     cl.run()
     print(f"first call (generate + compile or load from cache): {time.perf_counter() - t:.3f} s")
-    ours = _best(cl.run, args.repeat)
+    ours = _best(cl.run, args.repeat, CPU)
+    ours_wall = _best(cl.run, args.repeat)
     r = cl.run()
     ref = metrics(cl.run(rtol=1e-11, atol=1e-13))
     m = metrics(r)
@@ -140,9 +151,9 @@ def bench_sim(args: argparse.Namespace) -> int:
         f"steps {st.stiff_fraction:.1%}"
     )
     print(f"  accuracy vs the same method at rtol 1e-11: every metric within {err_all:.1e} (true peaks included)")
-    print(f"hgdctl default run           : {ours * 1e3:9.2f} ms")
+    print(f"hgdctl default run           : {ours * 1e3:9.2f} ms  (CPU time of this process, best of {args.repeat})")
     off = _without_events(cl)
-    t_off = _best(lambda: _without_events(cl), args.repeat)
+    t_off = _best(lambda: _without_events(cl), args.repeat, CPU)
     so = off.stats
     assert so is not None
     print(
@@ -152,18 +163,21 @@ def bench_sim(args: argparse.Namespace) -> int:
         f"{_metric_error(metrics(off), ref, KEYS):.1e}"
     )
 
-    # The same pair and step control written by hand (no log, no dense output, no peaks, no event location).
+    # The same pair, step control and event location written by hand (no log, no dense-output log, no peaks).
     hw = handwritten_library()
     prm = handwritten_parameters(cl)
     w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
-    hand = _best(lambda: hand_adaptive(hw, w0, prm, horizon, sim), args.repeat)
-    out, hst = hand_adaptive(hw, w0, prm, horizon, sim)
-    hrej = hst[1] / (hst[0] + hst[1])
-    print(
-        f"hand-written C, same pair    : {hand * 1e3:9.2f} ms  ({int(hst[0])} steps, {hrej:.1%} rejected, no event "
-        f"location; int e^2 dt differs by {abs(out[6] - r.int_e2) / r.int_e2:.1e})"
-    )
-    print(f"  ratio hgdctl / hand-written C          : {ours / hand:9.2f}  (hgdctl also logs, peaks and scores)")
+    for events, t_ours, res in ((True, ours, r), (False, t_off, off)):
+        hand = _best(lambda events=events: hand_adaptive(hw, w0, prm, horizon, sim, events), args.repeat, CPU)
+        out, hst = hand_adaptive(hw, w0, prm, horizon, sim, events)
+        hrej = hst[1] / (hst[0] + hst[1])
+        label = "events on " if events else "events off"
+        what = f"{int(hst[3])} events" if events else "no event location"
+        print(
+            f"hand-written C, {label}   : {hand * 1e3:9.2f} ms  ({int(hst[0])} steps, {hrej:.1%} rejected, {what}; "
+            f"int e^2 dt differs by {abs(out[6] - res.int_e2) / res.int_e2:.1e} from hgdctl's, {label.strip()})"
+        )
+        print(f"  ratio hgdctl / hand-written C, {label}: {t_ours / hand:9.2f}  (hgdctl also logs, peaks and scores)")
 
     # Fixed RK4 at the largest step that gives the same answer (the logged metrics as accurate as the default's).
     steps = (args.rk4_dt,) if args.rk4_dt else RK4_STEPS
@@ -176,12 +190,12 @@ def bench_sim(args: argparse.Namespace) -> int:
             chosen = h
             break
     assert chosen is not None
-    rk4 = _best(lambda: cl.run(dt=chosen, warn=False), max(1, args.repeat // 3))
+    rk4 = _best(lambda: cl.run(dt=chosen, warn=False), max(2, args.repeat // 2), CPU)
     print(f"fixed RK4 at dt = {chosen:g} s     : {rk4 * 1e3:9.2f} ms  ({round(horizon / chosen)} steps)")
     print(f"  speed-up over RK4 at the same answer   : {rk4 / ours:9.1f}x  (target >= 50)")
     policy = cl.run(method="rk4", warn=False).dt  # the RK4 step policy's own choice (simulation.dt = 0)
     if policy != chosen:
-        t_policy = _best(lambda: cl.run(dt=policy, warn=False), max(1, args.repeat // 3))
+        t_policy = _best(lambda: cl.run(dt=policy, warn=False), max(2, args.repeat // 2), CPU)
         print(
             f"fixed RK4 at its automatic step {policy:g} s: {t_policy * 1e3:9.2f} ms; speed-up over it "
             f"{t_policy / ours:.1f}x"
@@ -207,7 +221,10 @@ def bench_sim(args: argparse.Namespace) -> int:
         f"{abs(ie - ref.int_e2) / ref.int_e2:.1e} of the reference; hgdctl's within "
         f"{abs(m.int_e2 - ref.int_e2) / ref.int_e2:.1e})"
     )
-    print(f"  speed-up over it                       : {base / ours:9.0f}x  (target >= 1000)")
+    print(
+        f"  speed-up over it                       : {base / ours_wall:9.0f}x  (target >= 1000; wall time, hgdctl's "
+        f"{ours_wall * 1e3:.2f} ms)"
+    )
     return 0
 
 
@@ -373,7 +390,7 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
                 out.ctypes.data_as(_DBL),
             )
         else:
-            _, st = hand_adaptive(hw, w0, prm, args.horizon, sim)
+            _, st = hand_adaptive(hw, w0, prm, args.horizon, sim, events=True)
             rejected.append(st[1] / (st[0] + st[1]))
 
     hand(samples[0])
@@ -398,7 +415,8 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
     rate_hand, rate_ours = args.n / t_hand, args.n / t_ours
     frac = [r["rejected"] / max(r["accepted"] + r["rejected"], 1) for r in local_rows]
     note = f"; rejected steps: median {np.median(rejected):.1%}" if rejected else ""
-    print(f"hand-written C, same method: {rate_hand:7.2f} simulations/s  ({t_hand:.2f} s; final state only{note})")
+    what = "fixed RK4" if args.dt else "with hgdctl's event location"
+    print(f"hand-written C, same method: {rate_hand:7.2f} simulations/s  ({t_hand:.2f} s; {what}; final state only{note})")
     print(
         f"hgdctl montecarlo, local   : {rate_ours:7.2f} simulations/s  ({t_ours:.2f} s; logs, true peaks, metrics, "
         f"SQLite; rejected steps: median {np.median(frac):.1%}, max {np.max(frac):.1%})"

@@ -54,6 +54,10 @@ class Settings:
     events: bool = True
     """Continuous loop: hold the switching modes within a step and stop at every switching event
     (`hgdctl.sim.events`); False integrates across the switches (the engine before event location)."""
+    sampled_events: bool = False
+    """Sampled-data loop: the same inside every sample period, for the plant's switches (friction, dead zone;
+    the modes re-derived at each sample, where the integrator restarts). Off by default: the shipped
+    sampled-data results and the README's blocks are those of the engine integrating across the switches."""
 
 
 class AdaptivePath:
@@ -189,6 +193,7 @@ class AdaptivePath:
             max_steps=s.max_steps,
             method=s.tableau,
             sample_inputs=sample_inputs,
+            events=s.sampled_events,
         )
         k = r.n_logged
         X, Z = r.states[:k], r.controller_state[:k, -1]

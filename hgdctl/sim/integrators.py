@@ -413,6 +413,10 @@ class SampledLoop(_Engine):
         and its dense output like `AdaptiveLoop`'s.
     method, peak_points
         As for `AdaptiveLoop`.
+    events : bool
+        Find the plant's switching functions (friction, dead zone, clamps of the held input) and compile the
+        mode-locked plant beside the original, so that `run(events=True)` can hold the modes within a step and
+        stop at every switching event inside a sample period, as `AdaptiveLoop` does (default True: compiled).
     """
 
     _driver = "run_sampled.c.in"
@@ -425,6 +429,7 @@ class SampledLoop(_Engine):
         outputs: ca.Function | None = None,
         method: str = DEFAULT_METHOD,
         peak_points: int = PEAK_POINTS,
+        events: bool = True,
     ) -> None:
         super().__init__(method, peak_points)
         f = _sx(plant, "ad_plant", "plant", 3)
@@ -459,8 +464,11 @@ class SampledLoop(_Engine):
             self.output_names = _names(outputs)
         self.outputs = ca.Function("ad_out", [x, ca.vertcat(p, u)], [yo])
         self.ny = self.outputs.numel_out(0)
+        self.switching: Locked | None = lock_modes(self.rhs, self.outputs) if events else None
+        if self.switching is not None and self.switching.count == 0:
+            self.switching = None
 
-    def _functions(self) -> tuple[list[ca.Function], dict[str, int], str, str]:
+    def _functions(self) -> tuple[list[ca.Function], dict[str, int | str], str, str]:
         offsets = np.cumsum([0] + [self.controller.numel_out(i) for i in range(self.controller.n_out())])
         res = "".join(f"  c->res[{i}] = co + {o};\n" for i, o in enumerate(offsets[:-1]))
         wrapper = (
@@ -470,9 +478,12 @@ class SampledLoop(_Engine):
             + ("  c->arg[3] = v;\n" if self.nv else "  (void)v;\n")
             + f"{res}  ad_ctrl(c->arg, c->res, c->iw, c->work, 0);\n}}\n"
         )
-        sizes = {"NW": self.nx, "NQ": self.npar + self.nu, "NY": self.ny, "NU": self.nu, "NZ": self.nz}
-        sizes |= {"NXC": self.nxc, "NCO": self.nco, "NV": self.nv}
-        return [*_c_functions(self.rhs, self.outputs, None), self.controller], sizes, "hgdads", wrapper
+        sizes: dict[str, int | str] = {"NW": self.nx, "NQ": self.npar + self.nu, "NY": self.ny, "NU": self.nu}
+        sizes |= {"NZ": self.nz, "NXC": self.nxc, "NCO": self.nco, "NV": self.nv}
+        sw = self.switching
+        if sw is not None:
+            sizes |= {"NE": sw.count, "AD_KINDS": "{" + ", ".join(str(KIND_CODES[k]) for k in sw.kinds) + "}"}
+        return [*_c_functions(self.rhs, self.outputs, sw), self.controller], sizes, "hgdads", wrapper
 
     def run(
         self,
@@ -493,6 +504,7 @@ class SampledLoop(_Engine):
         fixed_step: float | None = None,
         method: str | None = None,
         sample_inputs: np.ndarray | None = None,
+        events: bool = False,
     ) -> SampledResult:
         """Run the sampled-data loop from t = 0 to n_log log_period in one C call.
 
@@ -514,6 +526,9 @@ class SampledLoop(_Engine):
             As for `AdaptiveLoop.run`; max_step applies inside a sample period.
         sample_inputs : array_like, optional
             (n_log m + 1, nv): the controller's fourth input at each sample (a controller with one).
+        events : bool
+            Locate the plant's switching events inside the sample periods (the modes are re-derived at every
+            sample, where the integrator restarts), as for `AdaptiveLoop.run`; default False (across them).
         """
         x0 = _vector("x0", x0, self.nx)
         z0 = _vector("z0", z0, self.nz) if self.nz else np.zeros(1)
@@ -533,7 +548,7 @@ class SampledLoop(_Engine):
         p = _vector("p", p, p.size) if p.size else np.zeros(1)
         dist = _disturbance(disturbance, nd, n_log)
         atol_v = check_tolerances(rtol, atol, self.nx)
-        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps)
+        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps, events)
         settings[0] = rtol
         if self.nv:
             vs = np.ascontiguousarray(np.asarray(sample_inputs, dtype=float))
