@@ -229,7 +229,8 @@ def bench_sim(args: argparse.Namespace) -> int:
 
 
 def bench_events(args: argparse.Namespace) -> int:
-    """Handle ``hgdctl bench events``: the paper's continuous scenarios with and without event location."""
+    """Handle ``hgdctl bench events``: the paper's continuous scenarios and a sampled-data drive, with and without
+    event location (times: CPU time of this process, best of ``--repeat``)."""
     from hgdctl.config.build import closed_loop
     from hgdctl.config.design import load_design
     from hgdctl.sim.adaptive import Settings
@@ -240,29 +241,32 @@ def bench_events(args: argparse.Namespace) -> int:
         "| vs rtol 1e-11 without / with |"
     )
     print("|---|---|---|---|---|---|---|")
-    for kind in ("qismc", "ismc", "smc"):
-        for unc in (False, True):
-            over = [f"plant.uncertainty={str(unc).lower()}", f"simulation.horizon={args.horizon!r}"]
-            cl = closed_loop(load_design(f"designs/paper-{kind}.toml", over))
-            sim = cl.simulation
+    # The paper's continuous scenarios, then a sampled-data drive (events inside the sample periods).
+    cases = [(f"paper-{kind}", unc) for kind in ("qismc", "ismc", "smc") for unc in (False, True)]
+    for name, unc in [*cases, ("drive-48v", None)]:
+        over = [f"simulation.horizon={args.horizon!r}"]
+        if unc is not None:
+            over.append(f"plant.uncertainty={str(unc).lower()}")
+        cl = closed_loop(load_design(f"designs/{name}.toml", over))
+        sim = cl.simulation
 
-            def run(events: bool, rtol: float = sim.rtol, atol: float = sim.atol, cl: Any = cl, sim: Any = sim) -> Any:
-                s = Settings(sim.tableau, rtol, atol, sim.max_step, sim.max_attempts, events=events)
-                return cl.run_adaptive(None, None, None, s)
+        def run(events: bool, rtol: float = sim.rtol, atol: float = sim.atol, cl: Any = cl, sim: Any = sim) -> Any:
+            s = Settings(sim.tableau, rtol, atol, sim.max_step, sim.max_attempts, events, events)
+            return cl.run_adaptive(None, None, None, s)
 
-            ref = metrics(run(False, 1e-11, 1e-13))
-            off, on = run(False), run(True)
-            t_off = _best(lambda run=run: run(False), args.repeat)
-            t_on = _best(lambda run=run: run(True), args.repeat)
-            a, b = off.stats, on.stats
-            assert a is not None and b is not None
-            e_off, e_on = _metric_error(metrics(off), ref, KEYS), _metric_error(metrics(on), ref, KEYS)
-            name = f"paper-{kind}{' ΔA, ΔB' if unc else ''}"
-            print(
-                f"| {name} | {t_off * 1e3:.1f} / {t_on * 1e3:.1f} | {a.accepted} / {b.accepted} | "
-                f"{a.rejected_fraction:.1%} / {b.rejected_fraction:.1%} | {a.stiff_fraction:.1%} / "
-                f"{b.stiff_fraction:.1%} | {b.events} ({b.mode_flips}) | {e_off:.1e} / {e_on:.1e} |"
-            )
+        ref = metrics(run(False, 1e-11, 1e-13))
+        off, on = run(False), run(True)
+        t_off = _best(lambda run=run: run(False), args.repeat, CPU)
+        t_on = _best(lambda run=run: run(True), args.repeat, CPU)
+        a, b = off.stats, on.stats
+        assert a is not None and b is not None
+        e_off, e_on = _metric_error(metrics(off), ref, KEYS), _metric_error(metrics(on), ref, KEYS)
+        label = f"{name}{' ΔA, ΔB' if unc else ''}{f' (ts = {sim.ts:g} s)' if sim.ts else ''}"
+        print(
+            f"| {label} | {t_off * 1e3:.1f} / {t_on * 1e3:.1f} | {a.accepted} / {b.accepted} | "
+            f"{a.rejected_fraction:.1%} / {b.rejected_fraction:.1%} | {a.stiff_fraction:.1%} / "
+            f"{b.stiff_fraction:.1%} | {b.events} ({b.mode_flips}) | {e_off:.1e} / {e_on:.1e} |"
+        )
     return 0
 
 
@@ -416,7 +420,9 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
     frac = [r["rejected"] / max(r["accepted"] + r["rejected"], 1) for r in local_rows]
     note = f"; rejected steps: median {np.median(rejected):.1%}" if rejected else ""
     what = "fixed RK4" if args.dt else "with hgdctl's event location"
-    print(f"hand-written C, same method: {rate_hand:7.2f} simulations/s  ({t_hand:.2f} s; {what}; final state only{note})")
+    print(
+        f"hand-written C, same method: {rate_hand:7.2f} simulations/s  ({t_hand:.2f} s; {what}; final state only{note})"
+    )
     print(
         f"hgdctl montecarlo, local   : {rate_ours:7.2f} simulations/s  ({t_ours:.2f} s; logs, true peaks, metrics, "
         f"SQLite; rejected steps: median {np.median(frac):.1%}, max {np.max(frac):.1%})"
