@@ -33,7 +33,7 @@ from numbers import Integral, Real
 import casadi as ca
 import numpy as np
 
-from hgdctl.core.cbuild import build_library
+from hgdctl.core.cbuild import build_library, flatten
 from hgdctl.core.errors import HgdctlError
 from hgdctl.sim.events import KIND_CODES, Locked, lock_modes
 from hgdctl.sim.rkcode import render_source
@@ -173,6 +173,35 @@ def _concat_outputs(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, sym, [out])
 
 
+def _c_functions(rhs: ca.Function, outputs: ca.Function, switching: Locked | None) -> list[ca.Function]:
+    """The model's Functions as the engine's C calls them, common subexpressions merged across each one's outputs.
+
+    ``ad_rhs`` (a stage), ``ad_rhs_y`` (the same and the outputs at that point: a step's last stage is its end)
+    and ``ad_out``; with switching functions ``ad_rhs_m`` (a stage, modes held), ``ad_rhs_my`` (wdot, g, y),
+    ``ad_g_m`` (g alone: event location) and ``ad_out_m``. Every one computes the same operations as the
+    Functions it is made of (the merge only drops repeats), so the values are the same to the last bit.
+    """
+    w, p = rhs.sx_in()
+    wd, y = rhs.call([w, p])[0], outputs.call([w, p])[0]
+    fns = [
+        rhs,
+        flatten("ad_rhs_y", ca.Function("ad_rhs_y", [w, p], [wd, y], ["w", "p"], ["wdot", "y"]), joint=True),
+        flatten("ad_out", ca.Function("ad_out", [w, p], [y], ["w", "p"], ["y"])),
+    ]
+    if switching is not None:
+        w, p, m = switching.rhs.sx_in()
+        wd, g = switching.rhs.call([w, p, m])
+        y = switching.outputs.call([w, p, m])[0]
+        args, names = [w, p, m], ["w", "p", "m"]
+        fns += [
+            flatten("ad_rhs_m", ca.Function("ad_rhs_m", args, [wd], names, ["wdot"])),
+            flatten("ad_rhs_my", ca.Function("ad_rhs_my", args, [wd, g, y], names, ["wdot", "g", "y"]), joint=True),
+            flatten("ad_g_m", ca.Function("ad_g_m", args, [g], names, ["g"])),
+            flatten("ad_out_m", ca.Function("ad_out_m", args, [y], names, ["y"])),
+        ]
+    return fns
+
+
 def _ptr(a: np.ndarray) -> ctypes._Pointer:
     return a.ctypes.data_as(_DBL)
 
@@ -273,11 +302,10 @@ class AdaptiveLoop(_Engine):
             self.switching = None
 
     def _functions(self) -> tuple[list[ca.Function], dict[str, int | str], str, str]:
-        fns = [self.rhs, self.outputs]
-        sizes: dict[str, int | str] = {"NW": self.nw, "NQ": self.npar, "NY": self.ny}
         sw = self.switching
+        fns = _c_functions(self.rhs, self.outputs, sw)
+        sizes: dict[str, int | str] = {"NW": self.nw, "NQ": self.npar, "NY": self.ny}
         if sw is not None:
-            fns += [sw.rhs, sw.outputs]
             sizes |= {"NE": sw.count, "AD_KINDS": "{" + ", ".join(str(KIND_CODES[k]) for k in sw.kinds) + "}"}
         return fns, sizes, "hgdad", ""
 
@@ -385,6 +413,10 @@ class SampledLoop(_Engine):
         and its dense output like `AdaptiveLoop`'s.
     method, peak_points
         As for `AdaptiveLoop`.
+    events : bool
+        Find the plant's switching functions (friction, dead zone, clamps of the held input) and compile the
+        mode-locked plant beside the original, so that `run(events=True)` can hold the modes within a step and
+        stop at every switching event inside a sample period, as `AdaptiveLoop` does (default True: compiled).
     """
 
     _driver = "run_sampled.c.in"
@@ -397,6 +429,7 @@ class SampledLoop(_Engine):
         outputs: ca.Function | None = None,
         method: str = DEFAULT_METHOD,
         peak_points: int = PEAK_POINTS,
+        events: bool = True,
     ) -> None:
         super().__init__(method, peak_points)
         f = _sx(plant, "ad_plant", "plant", 3)
@@ -431,8 +464,11 @@ class SampledLoop(_Engine):
             self.output_names = _names(outputs)
         self.outputs = ca.Function("ad_out", [x, ca.vertcat(p, u)], [yo])
         self.ny = self.outputs.numel_out(0)
+        self.switching: Locked | None = lock_modes(self.rhs, self.outputs) if events else None
+        if self.switching is not None and self.switching.count == 0:
+            self.switching = None
 
-    def _functions(self) -> tuple[list[ca.Function], dict[str, int], str, str]:
+    def _functions(self) -> tuple[list[ca.Function], dict[str, int | str], str, str]:
         offsets = np.cumsum([0] + [self.controller.numel_out(i) for i in range(self.controller.n_out())])
         res = "".join(f"  c->res[{i}] = co + {o};\n" for i, o in enumerate(offsets[:-1]))
         wrapper = (
@@ -442,9 +478,12 @@ class SampledLoop(_Engine):
             + ("  c->arg[3] = v;\n" if self.nv else "  (void)v;\n")
             + f"{res}  ad_ctrl(c->arg, c->res, c->iw, c->work, 0);\n}}\n"
         )
-        sizes = {"NW": self.nx, "NQ": self.npar + self.nu, "NY": self.ny, "NU": self.nu, "NZ": self.nz}
-        sizes |= {"NXC": self.nxc, "NCO": self.nco, "NV": self.nv}
-        return [self.rhs, self.outputs, self.controller], sizes, "hgdads", wrapper
+        sizes: dict[str, int | str] = {"NW": self.nx, "NQ": self.npar + self.nu, "NY": self.ny, "NU": self.nu}
+        sizes |= {"NZ": self.nz, "NXC": self.nxc, "NCO": self.nco, "NV": self.nv}
+        sw = self.switching
+        if sw is not None:
+            sizes |= {"NE": sw.count, "AD_KINDS": "{" + ", ".join(str(KIND_CODES[k]) for k in sw.kinds) + "}"}
+        return [*_c_functions(self.rhs, self.outputs, sw), self.controller], sizes, "hgdads", wrapper
 
     def run(
         self,
@@ -465,6 +504,7 @@ class SampledLoop(_Engine):
         fixed_step: float | None = None,
         method: str | None = None,
         sample_inputs: np.ndarray | None = None,
+        events: bool = False,
     ) -> SampledResult:
         """Run the sampled-data loop from t = 0 to n_log log_period in one C call.
 
@@ -486,6 +526,9 @@ class SampledLoop(_Engine):
             As for `AdaptiveLoop.run`; max_step applies inside a sample period.
         sample_inputs : array_like, optional
             (n_log m + 1, nv): the controller's fourth input at each sample (a controller with one).
+        events : bool
+            Locate the plant's switching events inside the sample periods (the modes are re-derived at every
+            sample, where the integrator restarts), as for `AdaptiveLoop.run`; default False (across them).
         """
         x0 = _vector("x0", x0, self.nx)
         z0 = _vector("z0", z0, self.nz) if self.nz else np.zeros(1)
@@ -505,7 +548,7 @@ class SampledLoop(_Engine):
         p = _vector("p", p, p.size) if p.size else np.zeros(1)
         dist = _disturbance(disturbance, nd, n_log)
         atol_v = check_tolerances(rtol, atol, self.nx)
-        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps)
+        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps, events)
         settings[0] = rtol
         if self.nv:
             vs = np.ascontiguousarray(np.asarray(sample_inputs, dtype=float))
