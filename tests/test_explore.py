@@ -387,3 +387,25 @@ def test_compare_shows_hinf_gamma_and_the_surface_weight_side_by_side(tmp_path: 
     want = f"| `hinf_lyapunov` | qismc | hinf Q=[1, 1, 1e+06, 1] R=1e-06 gamma=opt | {gam} | lyapunov |"
     md = (tmp_path / "c" / "compare.md").read_text()
     assert want in out and want in md and "| `lqr_qismc` | qismc | lqr " in md
+
+
+def test_bench_explore_resimulates_what_a_fresh_build_simulates(capsys: pytest.CaptureFixture) -> None:
+    """`hgdctl bench explore` runs; each of its variants re-simulated by the explorer equals the variant built
+    from scratch and simulated (bit for bit: only the parameter vector differs)."""
+    from hgdctl.app.bench_explore import variants
+    from hgdctl.app.cli import main
+    from hgdctl.app.explore import Explorer
+    from hgdctl.config.build import build
+    from hgdctl.sim.closedloop import ClosedLoop
+
+    assert main(["bench", "explore", "--horizon", "0.005", "--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "explorer re-simulation (12 variants" in out and "ratio cold / re-simulation" in out
+    design = load_design("designs/paper-qismc.toml", ["simulation.horizon=0.005"])
+    ex = Explorer(design)
+    for nom, ctl in variants(design)[::5]:
+        got = ex.evaluate(nominal=nom, controller=ctl).result
+        v = ex.variant(nom, ctl)
+        parts = build(v)
+        want = ClosedLoop(parts.plant, parts.controller, v.simulation).run()
+        assert np.array_equal(got.u, want.u) and np.array_equal(got.states, want.states)

@@ -92,6 +92,15 @@ def _surface_precision(args: argparse.Namespace) -> int:
     return 0
 
 
+def _explore(args: argparse.Namespace) -> int:
+    count("--repeat", args.repeat)
+    if args.horizon is not None:
+        positive("--horizon", args.horizon, "s", "0.2")
+    from hgdctl.app.bench_explore import bench_explore
+
+    return bench_explore(args)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bench`` with its ``sim``, ``export``, ``montecarlo``, ``surface-precision`` and ``cli`` subcommands."""
     p = sub.add_parser(
@@ -198,6 +207,37 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="sampling period of designs without one (default %(default)s)",
     )
     b.set_defaults(handler=_surface_precision)
+
+    b = bsub.add_parser(
+        "explore",
+        help="an explorer re-simulation of a u0 or gain variant against a cold build and run",
+        description=(
+            "Re-simulate DESIGN (default paper-qismc) through the explorer for 12 variants of the mu-law rate k and "
+            "the gains lambda0, eta0 (the parameter vector changes, nothing is recompiled), and time each evaluation "
+            "against building the same closed loop from scratch and running it once, in the same process "
+            "(target: a re-simulation <= 50 ms)."
+        ),
+    )
+    b.add_argument(
+        "design",
+        nargs="?",
+        default="paper-qismc",
+        metavar="DESIGN",
+        help="design file or shipped design (default %(default)s)",
+    )
+    b.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a design key, VALUE a TOML literal (repeatable)",
+    )
+    b.add_argument(
+        "--horizon", type=float, default=None, metavar="SECONDS", help="simulated time (default: the design's)"
+    )
+    b.add_argument("--repeat", type=int, default=3, help="cold build-and-run repetitions (default %(default)s)")
+    b.set_defaults(handler=_explore)
 
     b = bsub.add_parser(
         "cli",
