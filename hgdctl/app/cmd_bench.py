@@ -102,8 +102,7 @@ def _explore(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``bench`` with its ``sim``, ``events``, ``explore``, ``export``, ``montecarlo``, ``surface-precision`` and ``cli``
-    subcommands."""
+    """Add ``bench`` and its subcommands: sim, events, explore, export, montecarlo, surface-precision, cli."""
     p = sub.add_parser(
         "bench",
         help="speed benchmarks, printed as ratios against same-run baselines",
