@@ -485,7 +485,7 @@ def export(
 
 
 # -- loading an export --------------------------------------------------------------------
-@functools.lru_cache(maxsize=None)  # one class per layout: two loads of one library bind the same argument types
+@functools.cache  # one class per layout: two loads of one library bind the same argument types
 def state_struct(real: str, form: str = "z", nx: int = 0, ne: int = 0) -> type[ctypes.Structure]:
     """Return the ctypes mirror of ``<name>_state`` (from the same field list as the header).
 
