@@ -390,3 +390,19 @@ def test_pil_replays_encoder_readings_through_step_y(tmp_path: Path) -> None:
         u[k], zc = float(out[0]), np.array(out[1]).ravel()
     assert np.all(host.rc == 0)
     assert np.max(np.abs(host.u - u)) <= 1e-12 * np.max(np.abs(u))
+
+
+@needs_qemu
+def test_target_report_of_an_encoder_export_sizes_step_y(tmp_path: Path, capsys) -> None:
+    """An export reading encoders is sized through init_y/step_y: more flash than the same design's state-input
+    export (the estimator), and the painted stack at least the static one (libraries included)."""
+    for name in ("drive-48v-encoders", "drive-48v"):
+        args = ["export", str(DESIGNS / f"{name}.toml"), "-o", str(tmp_path / name), "--target", "cortex-m4f"]
+        assert main([*args, "--real", "float"]) == 0
+    out = capsys.readouterr().out
+    y = json.loads((tmp_path / "drive-48v-encoders" / "target.json").read_text())
+    x = json.loads((tmp_path / "drive-48v" / "target.json").read_text())
+    assert y["entry"] == "step_y" and x["entry"] == "step"
+    assert "code size, step_y alone" in out
+    assert y["code"]["step"] > x["code"]["step"] and y["code"]["init"] > x["code"]["init"]
+    assert y["measured_stack_step"] >= y["static_stack_step"] > 0

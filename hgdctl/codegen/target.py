@@ -382,6 +382,8 @@ class TargetReport:
     double_symbols: list[str]
     undefined: list[str]
     note: str = ""
+    entry: str = "step"
+    """The entry points sized: ``step`` (init, step) or ``step_y`` (init_y, step_y: the estimator and the law)."""
 
     def to_dict(self) -> dict:
         """Return the JSON record."""
@@ -393,23 +395,24 @@ class TargetReport:
         def b(v: int | None) -> str:
             return "-" if v is None else f"{v} B"
 
+        step, init = (self.entry, "init_y") if self.entry == "step_y" else ("step", "init")
         rows = [(f"{self.name} on {self.target} ({self.real}, surface form {self.surface_form})", "")]
         if self.code is not None:
             rows += [
-                ("code size, step + init + libraries", b(self.code.total)),
+                (f"code size, {step} + {init} + libraries", b(self.code.total)),
                 ("  of which the exported object", b(self.code.controller)),
                 ("  of which libraries", f"{self.code.libraries} B: {', '.join(self.code.functions) or 'none'}"),
-                ("code size, step alone (with its libraries)", b(self.code.step)),
-                ("code size, init alone (with its libraries)", b(self.code.init)),
+                (f"code size, {step} alone (with its libraries)", b(self.code.step)),
+                (f"code size, {init} alone (with its libraries)", b(self.code.init)),
             ]
         else:
             rows.append(("code size, exported object (libm is shared here)", b(self.object_text)))
         ext = f" + {', '.join(self.static_stack_external)}" if self.static_stack_external else ""
         rows += [
-            ("static stack, step (-fstack-usage)", b(self.static_stack_step) + ext),
-            ("static stack, init (-fstack-usage)", b(self.static_stack_init)),
-            ("measured stack, step (painted, max)", b(self.measured_stack_step)),
-            ("measured stack, init (painted)", b(self.measured_stack_init)),
+            (f"static stack, {step} (-fstack-usage)", b(self.static_stack_step) + ext),
+            (f"static stack, {init} (-fstack-usage)", b(self.static_stack_init)),
+            (f"measured stack, {step} (painted, max)", b(self.measured_stack_step)),
+            (f"measured stack, {init} (painted)", b(self.measured_stack_init)),
             ("double symbols referenced", ", ".join(self.double_symbols) or "none"),
         ]
         width = max(len(r[0]) for r in rows)
@@ -428,8 +431,9 @@ def analyse(
     name, real = exported.name, exported.real
     obj = build_object(src, t, real, work / f"{name}.o")
     undefined = undefined_symbols(obj, t)
-    st_step, ext = static_stack(obj, f"{name}_step")
-    st_init, _ = static_stack(obj, f"{name}_init")
+    y = "_y" if exported.ny > 0 else ""  # an export reading encoders: its entry points are init_y, step_y
+    st_step, ext = static_stack(obj, f"{name}_step{y}")
+    st_init, _ = static_stack(obj, f"{name}_init{y}")
     code = code_size(src, name, t, real, work) if t.cross else None
     note = ""
     if measured is None and t.cross:
@@ -451,6 +455,7 @@ def analyse(
         double_symbols=double_symbols(undefined),
         undefined=undefined,
         note=note,
+        entry=f"step{y}",
     )
 
 
