@@ -207,7 +207,8 @@ def export_html(design: Design, ts: float = DEFAULT_EXPORT_TS) -> str:
         return "".join(parts)
     verdict = '<span class="ok">PASS</span>' if sil.passed else '<span class="bad">FAIL</span>'
     parts.append(
-        f"<h3>Closed-loop C check</h3><p>{verdict} over {sil.samples} samples ({html.escape(sil.real)}; "
+        f"<h3>Closed-loop C check</h3><p>{verdict} of <code>{html.escape(sil.entry)}</code> over {sil.samples} "
+        f"samples ({html.escape(sil.real)}; "
         f"C run {html.escape(sil.status)}, Python run {html.escape(sil.metrics_py.status)}; scenario "
         f"{html.escape(sil.scenario)})</p>"
     )
@@ -215,6 +216,11 @@ def export_html(design: Design, ts: float = DEFAULT_EXPORT_TS) -> str:
     rows = [
         ["closed loop: u", f"{sil.rel_u:.3g}", f"{sil.tol_sil:g}"],
         ["closed loop: x", f"{sil.rel_x:.3g}", f"{sil.tol_sil:g}"],
+        *(
+            [["closed loop: x̂ (the estimate)", f"{sil.rel_xhat:.3g}", f"{sil.tol_sil:g}"]]
+            if sil.entry == "step_y"
+            else []
+        ),
         ["step at random states", f"{rnd:.3g}", f"{sil.tol_random:g}"],
     ]
     parts.append(_table(["max relative difference, C vs Python", "measured", "tolerance"], rows, {1, 2}))
