@@ -138,11 +138,39 @@ def test_step_y_z_form_equals_the_python_loop_with_sensing(kind: str) -> None:
 
 
 def test_step_y_s_form_double() -> None:
+    """The default s-form _step_y equals the Python loop with the s form behind the same estimator (1e-12) on the
+    design's own plant (that reference is the z form's law: next test)."""
     rep = sil_check(_design("observer"))  # default form of QISMC exact: s
     assert rep.passed, rep.summary()
-    assert rep.entry == "step_y" and rep.scenario.startswith("smooth")
-    assert max(rep.rel_u, rep.rel_x, rep.rel_xhat) <= sil.SIL_TOL_MEASURED_SFORM
+    assert rep.entry == "step_y" and rep.scenario == "design"
+    assert max(rep.rel_u, rep.rel_x, rep.rel_xhat) <= sil.SIL_TOL_MEASURED
     assert max(rep.random_err.values()) <= sil.RANDOM_TOL_DOUBLE
+
+
+def test_s_form_measured_step_is_the_z_form_law() -> None:
+    """MeasuredController(form='s') at (s_pred = -z, x_prev = dx_pred = 0) equals the z form at z (random
+    readings and memories; 1e-12 relative to each output's range)."""
+    import numpy as np
+
+    from hgdctl.config.build import closed_loop
+    from hgdctl.control.estimator import MeasuredController
+
+    loop = closed_loop(load_design(DESIGNS / "drive-48v-encoders.toml"))
+    mz = loop.measured
+    ms = MeasuredController(loop.controller, mz.estimator, form="s")
+    rng = np.random.default_rng(4)
+    n, k = mz.n, mz.nmem
+    outs_z, outs_s = [], []
+    for _ in range(200):
+        y = rng.uniform(-1e-2, 1e-2, mz.ny)
+        mem = rng.uniform(-1e-2, 1e-2, k) * np.r_[1.0, 100.0, 1.0, 10.0][:k]
+        z = rng.uniform(-1e-3, 1e-3)
+        oz = mz.step_y_function(y, np.r_[mem, z], mz.values)
+        os_ = ms.step_y_function(y, np.r_[mem, -z, np.zeros(2 * n)], ms.values)
+        outs_z.append([float(oz[i]) for i in (0, 2, 3, 4)])
+        outs_s.append([float(os_[i]) for i in (0, 2, 3, 4)])
+    a, b = np.array(outs_s), np.array(outs_z)
+    assert np.max(np.abs(a - b) / np.max(np.abs(b), axis=0)) < 1e-12
 
 
 def test_step_y_float_observer() -> None:

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from hgdctl.codegen.export import CompiledExport
+from hgdctl.control.estimator import MeasuredController
 from hgdctl.core.errors import HgdctlError
 from hgdctl.sim.closedloop import ClosedLoop
 from hgdctl.sim.metrics import KEYS, Metrics, format_value, metrics
@@ -34,11 +35,8 @@ SIL_TOL_DOUBLE = 1e-9
 #: Double z-form export read through ``<name>_step_y``: max relative difference on u, x and x_hat over the
 #: run with sensing (issue 11: the generated estimator and law are the simulator's own SX).
 SIL_TOL_MEASURED = 1e-12
-#: Double s-form export through ``<name>_step_y``: the s form is the law rearranged, so it rounds differently
-#: from the simulator's z form, and with encoders the loop hunts between counts where those last digits grow.
-#: Measured on drive_48v with the observer (65536 / 1048576 counts, delay 1): 2.4e-9 on the smooth check,
-#: 2.1e-10 on the design's own plant; 1.9e-13 with exact encoders.
-SIL_TOL_MEASURED_SFORM = 1e-8
+#: (A double s-form ``_step_y`` is checked against the s form behind the same estimator, `sform_reference`: the
+#: same tolerance holds.)
 #: Float export, closed loop: max relative difference on u and x (measured, see the README).
 SIL_TOL_FLOAT = 5e-2
 #: Float export: metrics must agree to 3 significant digits, |a - b| <= this * |b| ...
@@ -287,6 +285,22 @@ def _metric_scale(key: str, loop: ClosedLoop) -> float:
     return 0.0  # sums and peaks: no floor, 3 significant digits required
 
 
+def sform_reference(loop: ClosedLoop) -> ClosedLoop:
+    """The loop with the s form of its law behind its estimator (`MeasuredController` with ``form = "s"``): the
+    Python reference of an s-form ``_step_y`` (same plant, encoders, noise and delay)."""
+    assert loop.measured is not None
+    mc = MeasuredController(loop.controller, loop.measured.estimator, form="s")
+    return ClosedLoop(
+        loop.plant,
+        loop.controller,
+        loop.simulation,
+        loop.name,
+        loop.source,
+        sensing=loop.sensing,
+        measured=mc,
+    )
+
+
 def check(loop: ClosedLoop, compiled: CompiledExport, scenario: str = "design") -> SilReport:
     """Check a compiled export of ``loop.controller`` in ``loop``: closed loop, random states, metrics."""
     real = compiled.exported.real
@@ -296,7 +310,10 @@ def check(loop: ClosedLoop, compiled: CompiledExport, scenario: str = "design") 
             f"{compiled.exported.name}: the loop {'reads' if measured else 'does not read'} encoders but the export "
             f"{'has no' if measured else 'has an'} estimator: export and check the same design"
         )
-    py = loop.run(warn=False, method="rk4")  # the same RK4 driver as the C run: any difference is the controller's
+    reference = loop
+    if measured and compiled.exported.surface_form == "s":
+        reference = sform_reference(loop)  # the same law in the same (s) form behind the same estimator
+    py = reference.run(warn=False, method="rk4")  # the same RK4 driver as the C run: any difference is the controller's
     res_c, samples = run_c_y(loop, compiled) if measured else run_c(loop, compiled)
     rel_u = _rel(res_c.u, py.u)
     rel_x = _rel(res_c.states, py.states)
@@ -319,7 +336,7 @@ def check(loop: ClosedLoop, compiled: CompiledExport, scenario: str = "design") 
     if real == "double":
         tol_sil, tol_rnd, tol_m = SIL_TOL_DOUBLE, RANDOM_TOL_DOUBLE, 0.0
         if measured:
-            tol_sil = SIL_TOL_MEASURED if compiled.exported.surface_form == "z" else SIL_TOL_MEASURED_SFORM
+            tol_sil = SIL_TOL_MEASURED
         ok_m = True
     else:
         tol_sil, tol_rnd, tol_m = SIL_TOL_FLOAT, RANDOM_TOL_FLOAT, METRIC_RTOL_FLOAT

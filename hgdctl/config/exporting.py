@@ -103,7 +103,10 @@ def sil_check(
     scenario = "design"
     # The float export, and the s form (it rounds differently from the simulator's z form), are checked
     # on the smooth plant: the nonlinear loop is chaotically sensitive to rounding (README, Exporting).
-    if real == "float" or exp.surface_form == "s":
+    # A double s-form export reading encoders is checked against the s form behind the same estimator
+    # (`hgdctl.codegen.sil.sform_reference`): the same law in the same form, so on the design's own plant.
+    sform_reference = exp.ny > 0 and real == "double"
+    if real == "float" or (exp.surface_form == "s" and not sform_reference):
         dc = d.replace(SMOOTH)
         if not np.array_equal(_exported_parameters(closed_loop(dc)), _exported_parameters(closed_loop(d))):
             raise HgdctlError(

@@ -33,6 +33,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from hgdctl.control import sform
 from hgdctl.control.controller import Controller
 from hgdctl.core.errors import DesignError
 from hgdctl.core.symbolic import ParamSet
@@ -282,31 +283,59 @@ class MeasuredController:
     """A controller that reads measured positions through an estimator: one SX expression.
 
     Its state is Zc = [estimator memory; the law's z], its parameters [controller; estimator].
+    ``form = "s"`` puts the sampled QISMC's s form (`hgdctl.control.sform`, what the C export carries by
+    default) behind the estimator instead: Zc = [estimator memory; s_pred; x_prev; dx_pred], parameters
+    [the s form's; estimator] — the reference of that export's closed-loop check.
     """
 
-    def __init__(self, controller: Controller, estimator: Estimator) -> None:
+    def __init__(self, controller: Controller, estimator: Estimator, form: str = "z") -> None:
+        if form not in ("z", "s"):
+            raise ValueError(f"form {form!r}: use 'z' or 's'")
         self.controller = controller
         self.estimator = estimator
+        self.form = form
         self.n, self.m, self.ts = controller.n, controller.m, controller.ts
         self.ny = estimator.ny
         self.nmem = estimator.nmem
-        self.nz = self.nmem + 1
+        self.nz = self.nmem + (1 if form == "z" else 1 + 2 * self.n)
         self.n_ctrl = controller.params.sym.numel()
-        self.p = ca.vertcat(controller.params.sym, estimator.params.sym)
+        if form == "z":
+            self._pc = controller.params.sym
+        else:
+            self._pc = ca.SX.sym("ctrl_s", sform.parameters(controller).size)
+        self.p = ca.vertcat(self._pc, estimator.params.sym)
 
     @property
     def values(self) -> np.ndarray:
-        """The parameter vector [controller; estimator]."""
-        return np.concatenate([self.controller.params.values, self.estimator.params.values])
+        """The parameter vector [controller (or its s form's); estimator]."""
+        pc = self.controller.params.values if self.form == "z" else sform.parameters(self.controller)
+        return np.concatenate([pc, self.estimator.params.values])
+
+    def _law_step(self, xhat: ca.SX, zc: ca.SX) -> tuple[ca.SX, ...]:
+        """(u, law state next, s, u0, u1, u_cmd) of the law at the estimate, from its part of zc."""
+        ct, k = self.controller, self.nmem
+        if self.form == "z":
+            u, z_next, s, u0, u1, u_cmd = ct.step_function(xhat, zc[k], self._pc)
+            return u, z_next, s, u0, u1, u_cmd
+        n = self.n
+        u, sp, xp, dxp, s, u0, u1, u_cmd = sform.step_function(ct)(
+            xhat, zc[k], zc[k + 1 : k + 1 + n], zc[k + 1 + n : k + 1 + 2 * n], self._pc
+        )
+        return u, ca.vertcat(sp, xp, dxp), s, u0, u1, u_cmd
+
+    def _law_init(self, xhat0: ca.SX) -> ca.SX:
+        if self.form == "z":
+            return self.controller.init_function(xhat0, self._pc)
+        s_pred, x_prev, dx_pred = sform.init_function(self.controller)(xhat0, self._pc)
+        return ca.vertcat(s_pred, x_prev, dx_pred)
 
     @cached_property
     def step_y_function(self) -> ca.Function:
         """``step_y(y, zc, p) -> (u, zc_next, s, u0, u1, u_cmd, xhat)``: one sample from the measurement."""
-        est, ct = self.estimator, self.controller
+        est = self.estimator
         y, zc = ca.SX.sym("y", self.ny), ca.SX.sym("zc", self.nz)
-        mem, z = zc[: self.nmem], zc[self.nmem]
-        xhat = est.correct(y, mem)
-        u, z_next, s, u0, u1, u_cmd = ct.step_function(xhat, z, ct.params.sym)
+        xhat = est.correct(y, zc[: self.nmem])
+        u, z_next, s, u0, u1, u_cmd = self._law_step(xhat, zc)
         zc_next = ca.vertcat(est.update(xhat, u, y), z_next)
         return ca.Function(
             "step_y",
@@ -319,10 +348,10 @@ class MeasuredController:
     @cached_property
     def init_y_function(self) -> ca.Function:
         """``init_y(y0, p) -> zc0``: the estimator's memory and the law's z at the first measurement."""
-        est, ct = self.estimator, self.controller
+        est = self.estimator
         y0 = ca.SX.sym("y0", self.ny)
         mem0 = est.initial(y0)
-        z0 = ct.init_function(est.correct(y0, mem0), ct.params.sym)
+        z0 = self._law_init(est.correct(y0, mem0))
         return ca.Function("init_y", [y0, self.p], [ca.vertcat(mem0, z0)], ["y0", "p"], ["zc0"])
 
     @cached_property

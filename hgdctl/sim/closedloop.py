@@ -163,7 +163,8 @@ class ClosedLoop:
         self.n = plant.n
         self.n_plant = plant.params.sym.numel()
         self.n_ctrl = controller.params.sym.numel()
-        self.n_est = measured.estimator.params.sym.numel() if measured is not None else 0
+        self.n_est = measured.p.numel() - self.n_ctrl if measured is not None else 0
+        """Parameters after the controller's: the estimator's (and the s form's Ad - I for a form-s reference)."""
         self._lib: ctypes.CDLL | None = None
         self._adaptive: AdaptivePath | None = None
         self._output = plant.output_function()
@@ -244,19 +245,20 @@ class ClosedLoop:
     @property
     def parameters(self) -> np.ndarray:
         """The numeric parameter vector [plant; controller]."""
-        est = self.measured.estimator.params.values if self.measured is not None else np.zeros(0)
-        return np.concatenate([self.plant.params.values, self.controller.params.values, est])
+        if self.measured is not None:
+            return np.concatenate([self.plant.params.values, self.measured.values])
+        return np.concatenate([self.plant.params.values, self.controller.params.values])
 
     def parameters_with(self, plant: dict | None = None, controller: dict | None = None) -> np.ndarray:
         """Return the parameter vector with named plant/controller entries replaced (unknown names raise)."""
-        est = self.measured.estimator.params.values if self.measured is not None else np.zeros(0)
-        return np.concatenate(
-            [
-                self.plant.params.with_values(**(plant or {})),
-                self.controller.params.with_values(**(controller or {})),
-                est,
-            ]
-        )
+        pp = self.plant.params.with_values(**(plant or {}))
+        meas = self.measured
+        if meas is not None and meas.form == "s":
+            if controller:
+                raise HgdctlError(f"{self.source}: an s-form reference loop takes the controller's values as built")
+            return np.concatenate([pp, meas.values])
+        est = meas.estimator.params.values if meas is not None else np.zeros(0)
+        return np.concatenate([pp, self.controller.params.with_values(**(controller or {})), est])
 
     def spectral_radius(self, x: np.ndarray, z: float, p: np.ndarray | None = None) -> float:
         """Largest |eigenvalue| of the continuous closed loop's Jacobian at (x, z) (1/s)."""
