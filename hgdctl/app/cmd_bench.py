@@ -218,21 +218,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "(target: a re-simulation <= 50 ms)."
         ),
     )
-    b.add_argument(
-        "design",
-        nargs="?",
-        default="paper-qismc",
-        metavar="DESIGN",
-        help="design file or shipped design (default %(default)s)",
-    )
-    b.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override a design key, VALUE a TOML literal (repeatable)",
-    )
+    add_design_arguments(b, default="paper-qismc")
     b.add_argument(
         "--horizon", type=float, default=None, metavar="SECONDS", help="simulated time (default: the design's)"
     )

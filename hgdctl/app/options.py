@@ -11,13 +11,15 @@ from hgdctl.core.errors import HgdctlError
 DEFAULT_EXPORT_TS = 1e-5
 
 
-def add_design_arguments(p: argparse.ArgumentParser, many: bool = False) -> None:
-    """Add DESIGN (one or many), the repeatable --set option and --force."""
+def add_design_arguments(p: argparse.ArgumentParser, many: bool = False, default: str | None = None) -> None:
+    """Add DESIGN (one or many; optional with a ``default``), the repeatable --set option and --force."""
+    kwargs: dict = {"nargs": "?", "default": default} if default else {"nargs": "+" if many else None}
     p.add_argument(
         "design",
-        nargs="+" if many else None,
         metavar="DESIGN",
-        help="design file (TOML), or the name of a shipped design (list them with 'hgdctl designs')",
+        help="design file (TOML), or the name of a shipped design (list them with 'hgdctl designs')"
+        + (f"; default {default}" if default else ""),
+        **kwargs,
     )
     p.add_argument(
         "--set",
