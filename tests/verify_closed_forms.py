@@ -27,27 +27,22 @@ def _poly_max(coeffs: list[float], R: float) -> tuple[float, float]:
 
 
 def _gamma_extremes(g: np.ndarray, dg: np.ndarray, k: Gains, R: float) -> tuple[float, float, float, float]:
-    """Return (min, argmin r, max, argmax r) of Gamma (26) over ||x|| <= R, in closed form.
+    """(min, argmin ||x||, max, argmax ||x||) of Gamma (26) over ||x|| <= R: `gamma_closed` at explicit states.
 
-    With Delta g = c g and t = x'g in [-||g|| r, ||g|| r], sigma' = sigma + zeta0 r + zeta1 r^2:
-    Gamma = (sigma' + |t| - t) / (sigma' + |t| + c t). On each sign of t it is monotone in |t|
-    (for -1 < c < 1), so the extremes are at |t| = ||g|| r, and r / sigma'(r) peaks at
-    r* = sqrt(sigma / zeta1): the candidates are r in {0, r*, R}.
+    With Delta g = c g (|c| < 1), Gamma depends on x through r = ||x|| and t = x'g only and is monotone in |t| on
+    each sign of t, so its extremes lie on x = +-r g / ||g|| or on x orthogonal to g, at r in {0, R,
+    sqrt(sigma / zeta1)}: each candidate is a state vector evaluated by the pointwise formula.
     """
     G = float(np.linalg.norm(g))
     c = float(dg @ g) / G**2 if G > 0 else 0.0
     if not np.allclose(dg, c * g, rtol=1e-12, atol=1e-12 * max(G, 1.0)) or not -1.0 < c < 1.0:
         raise VerifyError(f"(31): closed form needs Delta g = c g with |c| < 1; here c = {c:.3g}")
-    rs = [0.0, R]
-    if k.zeta1 > 0 and 0 < math.sqrt(k.sigma / k.zeta1) < R:
-        rs.append(math.sqrt(k.sigma / k.zeta1))
-    lo, hi = (math.inf, 0.0), (-math.inf, 0.0)
-    for r in rs:
-        sp = k.sigma + k.zeta0 * r + k.zeta1 * r**2
-        for t in (-G * r, 0.0, G * r):
-            gam = (sp + abs(t) - t) / (sp + abs(t) + c * t)
-            lo = min(lo, (gam, r))
-            hi = max(hi, (gam, r))
+    n = g.size
+    along = g / G if G > 0 else np.eye(n)[0]
+    ortho = np.linalg.svd(along[None, :])[2][-1] if n > 1 else along  # a unit vector with x'g = 0
+    radii = [0.0, R] + ([math.sqrt(k.sigma / k.zeta1)] if k.zeta1 > 0 and math.sqrt(k.sigma / k.zeta1) < R else [])
+    vals = [(gamma_closed(r * d, g, dg, k), r) for r in radii for d in (along, -along, ortho)]
+    lo, hi = min(vals), max(vals)
     return lo[0], lo[1], hi[0], hi[1]
 
 

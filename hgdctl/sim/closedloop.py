@@ -234,11 +234,17 @@ class ClosedLoop:
         assert self.sensing is not None
         return np.ascontiguousarray(self.sensing.noise_sequence(self.samples(), seed))
 
-    def measured_start(self, x0: np.ndarray, p: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(delay memory, controller state [estimator memory; z]) at sample 0, from the first measurement."""
-        assert self.sensing is not None and self.measured is not None
+    def _first_reading(self, x0: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(delay memory, measurement y) at sample 0 with the noise V of the run."""
+        assert self.sensing is not None
         mem0 = self.sensing.initial_memory(x0, V[0])
         y0, _ = self.sense_function(x0, V[0], mem0 if mem0.size else ca.DM(0, 1))
+        return mem0, np.array(y0, dtype=float).ravel()
+
+    def measured_start(self, x0: np.ndarray, p: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(delay memory, controller state [estimator memory; z]) at sample 0, from the first measurement."""
+        assert self.measured is not None
+        mem0, y0 = self._first_reading(x0, V)
         zc0 = np.array(self.measured.init_y_function(y0, p[self.n_plant :]), dtype=float).ravel()
         return mem0, zc0
 
@@ -597,7 +603,7 @@ class ClosedLoop:
         h, n_log, m, n_sub = self.timing()
         d = self._disturbance(None, n_log)
         V = self.noise(noise_seed)
-        mem0 = self.sensing.initial_memory(x0, V[0])
+        mem0, _ = self._first_reading(x0, V)
         w0 = np.ascontiguousarray(np.r_[x0, z0, 0.0, 0.0])
         W = np.zeros((n_log + 1, self.n + 3))
         L = np.zeros((n_log + 1, LAW_LOGS))
@@ -629,11 +635,7 @@ class ClosedLoop:
     def first_measurement(self, x0: np.ndarray | None = None, noise_seed: int | None = None) -> np.ndarray:
         """The controller's measurement y at sample 0 (rad): what a C ``_init_y`` starts from."""
         assert self.sensing is not None
-        x0 = self._x0(x0)
-        V = self.noise(noise_seed)
-        mem0 = self.sensing.initial_memory(x0, V[0])
-        y0, _ = self.sense_function(x0, V[0], mem0 if mem0.size else ca.DM(0, 1))
-        return np.array(y0, dtype=float).ravel()
+        return self._first_reading(self._x0(x0), self.noise(noise_seed))[1]
 
     # -- integrator dispatch --------------------------------------------------------------------
     def run(
