@@ -77,7 +77,7 @@ CPU = time.process_time
 #: Metrics compared between integrators that both log them the same way (RK4 has no true peaks).
 LOGGED_KEYS = ("steady_state_error", "sum_u2", "sum_e2", "int_u2", "int_e2")
 #: RK4 steps tried for "the step that gives the same answer" (s), largest first.
-RK4_STEPS = (1e-6, 5e-7, 2e-7, 1e-7, 8e-8, 7e-8, 6e-8, 5e-8, 2e-8, 1e-8)
+RK4_STEPS = (1e-6, 5e-7, 2e-7, 1e-7, 9.5e-8, 9e-8, 8.5e-8, 8e-8, 7e-8, 6e-8, 5e-8, 2e-8, 1e-8)
 
 
 def _metric_error(a: Any, b: Any, keys: tuple[str, ...]) -> float:
