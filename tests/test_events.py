@@ -156,3 +156,25 @@ def test_sampled_data_event_location_keeps_the_converged_answer_and_removes_reje
         assert abs(c - a) <= tol * abs(a), (k, c, a)
     assert on.stats.events > 0 and off.stats.events == 0
     assert on.stats.rejected_fraction < (1 - REJECTED_CUT) * off.stats.rejected_fraction
+
+
+#: The two RK4 loops of `bench sim` (CasADi-generated and hand-written right-hand side, the same step): final
+#: states, relative (the same arithmetic in another order).
+BENCH_RK4_AGREE = 1e-9
+
+
+def test_bench_sim_runs_and_its_hand_written_loop_takes_hgdctls_steps(capsys: pytest.CaptureFixture[str]) -> None:
+    """`hgdctl bench sim` on a short horizon: the hand-written C with events takes hgdctl's accepted steps (to
+    within 2), and both RK4 loops over the same span end in the same state (the rhs comparison is like for like)."""
+    import re
+
+    from hgdctl.app.cli import main
+
+    assert main(["bench", "sim", "--horizon", "0.002", "--repeat", "1", "--skip-baseline"]) == 0
+    out = capsys.readouterr().out
+    ours = int(re.search(r"atol 1e-09: (\d+) steps", out).group(1))  # type: ignore[union-attr]
+    hand = int(re.search(r"hand-written C, events on +: +[\d.]+ ms +\((\d+) steps", out).group(1))  # type: ignore[union-attr]
+    assert abs(ours - hand) <= 2
+    agree = re.search(r"right-hand side, RK4 at 8e-08 s over 0.002 s: .* ratio [\d.]+; final states within (\S+)", out)
+    assert agree is not None and float(agree.group(1)) <= BENCH_RK4_AGREE
+    assert "the true peaks' interior point" in out

@@ -179,6 +179,8 @@ def bench_sim(args: argparse.Namespace) -> int:
         )
         print(f"  ratio hgdctl / hand-written C, {label}: {t_ours / hand:9.2f}  (hgdctl also logs, peaks and scores)")
 
+    _gap_to_handwritten(design, cl, hw, prm, w0, args.repeat)
+
     # Fixed RK4 at the largest step that gives the same answer (the logged metrics as accurate as the default's).
     steps = (args.rk4_dt,) if args.rk4_dt else RK4_STEPS
     chosen = None
@@ -226,6 +228,54 @@ def bench_sim(args: argparse.Namespace) -> int:
         f"{ours_wall * 1e3:.2f} ms)"
     )
     return 0
+
+
+#: Horizon (s) and step (s) of the RK4 comparison of the two right-hand sides (CasADi-generated, hand-written).
+RHS_HORIZON, RHS_STEP = 0.02, 8e-8  # a whole number of steps per 1e-4 s log period
+
+
+def _gap_to_handwritten(design: Any, cl: Any, hw: ctypes.CDLL, prm: np.ndarray, w0: np.ndarray, repeat: int) -> None:
+    """Print where hgdctl's time beyond the hand-written C's goes: the right-hand side (both by fixed RK4 at
+    the same step over `RHS_HORIZON`, one CasADi-generated with every number a runtime parameter, one
+    hand-written with the model's constants typed in) and the true peaks' interior dense-output point (the
+    same engine with none: the same steps). CPU-time ratios in this process, best of ``repeat`` each."""
+    from hgdctl.config.build import closed_loop
+    from hgdctl.sim.integrators import AdaptiveLoop
+
+    path = cl.adaptive_path()
+    sim = cl.simulation
+    n_log = cl.log_count()
+    dist = np.zeros((n_log, cl.plant.nd)) if cl.plant.nd else None
+    no_interior = AdaptiveLoop(cl.rhs, path._loop_outputs(), peak_points=0)
+
+    def engine(e: Any) -> Any:
+        return e.run(w0, cl.parameters, dist, n_log, sim.log_period, rtol=sim.rtol, atol=sim.atol, method=sim.tableau)
+
+    engine(no_interior)  # compile (or load from the cache)
+    t_full = _best(lambda: engine(path.engine), repeat, CPU)
+    t_none = _best(lambda: engine(no_interior), repeat, CPU)
+    print(
+        f"  the true peaks' interior point: {1 - t_none / t_full:5.1%} of the engine's CPU time "
+        f"({t_full * 1e3:.2f} ms with it, {t_none * 1e3:.2f} ms without; the same steps)"
+    )
+    span = min(RHS_HORIZON, sim.horizon)
+    short = closed_loop(design.replace([f"simulation.horizon={span!r}"]))
+    n_rk, out = round(span / RHS_STEP), np.zeros(7)
+
+    def hand_rk4() -> None:
+        hw.hw_run(w0.ctypes.data_as(_DBL), prm.ctypes.data_as(_DBL), n_rk, RHS_STEP, out.ctypes.data_as(_DBL))
+
+    r = short.run(dt=RHS_STEP, warn=False)
+    hand_rk4()
+    ours_end = np.r_[r.states[:, -1], r.z[-1], r.int_u2, r.int_e2]
+    agree = float(np.max(np.abs(ours_end - out) / np.maximum(np.abs(out), 1e-300)))
+    t_ours = _best(lambda: short.run(dt=RHS_STEP, warn=False), max(2, repeat // 2), CPU)
+    t_hand = _best(hand_rk4, max(2, repeat // 2), CPU)
+    print(
+        f"  right-hand side, RK4 at {RHS_STEP:g} s over {span:g} s: CasADi-generated (runtime parameters) "
+        f"{t_ours * 1e3:.1f} ms, hand-written (constants) {t_hand * 1e3:.1f} ms, ratio {t_ours / t_hand:.2f}; "
+        f"final states within {agree:.1e}"
+    )
 
 
 def bench_events(args: argparse.Namespace) -> int:
