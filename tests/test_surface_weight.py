@@ -10,10 +10,12 @@ import pytest
 
 import hgdctl
 from hgdctl.app.cli import main
-from hgdctl.config.build import build
+from hgdctl.config.build import build, closed_loop
 from hgdctl.config.design import load_design
+from hgdctl.sim.steps import AUTO_STABILITY_RATIO, MAX_AUTO_STEP, nice_floor
 
 DESIGNS = Path(__file__).resolve().parents[1] / "designs"
+README = DESIGNS.parent / "README.md"
 #: Lyapunov residual relative to ||Q_s||; closed forms of the weighted law against CasADi.
 LYAP_RTOL = 1e-8
 SDOT_RTOL = 1e-9
@@ -122,3 +124,47 @@ def test_verify_runs_on_a_weighted_design() -> None:
     P = np.array(build(_weighted()).law.P).reshape(4, 4)
     c36 = {c.id: c for c in rep.conditions}["36"]
     assert f"||P|| = {np.linalg.norm(P, 2):.6g}" in c36.text
+
+
+#: The columns of `hgdctl bench surface-weight` read back as numbers (index in the row).
+COLUMNS = {"lam": 2, "dt": 3, "steps": 4, "rej": 5, "s": 6, "os": 7, "ss": 8, "u": 9}
+
+
+def _row(line: str) -> tuple[tuple[str, str], dict[str, float]]:
+    cells = [c.strip() for c in line.strip().strip("|").split("|")]
+    return (cells[0], cells[1]), {k: float(cells[i].rstrip("%")) for k, i in COLUMNS.items()}
+
+
+def test_the_readme_shows_a_fresh_run(capsys) -> None:
+    """`hgdctl bench surface-weight` prints the README's table, and the README's reading of it holds."""
+    assert main(["bench", "surface-weight"]) == 0
+    printed = capsys.readouterr().out.strip()
+    lines = printed.splitlines()
+    assert len(lines) == 2 + 2 * 2  # header, rule, 2 scenarios x (identity, lyapunov)
+    assert printed in README.read_text(), "README table is stale; paste:\n" + printed  # regenerated, not typed
+    rows = dict(map(_row, lines[2:]))
+    for scenario in ("without ΔA, ΔB", "with ΔA, ΔB"):
+        ident, lyap = rows[scenario, "identity"], rows[scenario, "lyapunov"]
+        assert 1e2 < ident["lam"] / lyap["lam"] < 1e3  # |lambda| falls by two to three orders of magnitude
+        assert ident["dt"] == pytest.approx(nice_floor(AUTO_STABILITY_RATIO / ident["lam"]))  # stability-limited
+        assert lyap["dt"] == MAX_AUTO_STEP  # the automatic step's ceiling
+        assert lyap["steps"] < ident["steps"] / 2  # less than half the adaptive steps
+        assert ident["s"] / lyap["s"] > 1e3  # max|s| falls by more than three orders of magnitude
+        assert abs(lyap["os"] / ident["os"] - 1) < 0.05 and abs(lyap["ss"] / ident["ss"] - 1) < 0.05
+        assert lyap["rej"] > ident["rej"]  # a larger rejected fraction (of fewer steps)
+    nominal, uncertain = ("without ΔA, ΔB", "with ΔA, ΔB")
+    assert rows[uncertain, "identity"]["u"] > 10 * rows[nominal, "identity"]["u"]  # the spike ...
+    assert rows[uncertain, "lyapunov"]["u"] == pytest.approx(rows[nominal, "lyapunov"]["u"], rel=0.1)  # ... is gone
+
+
+@pytest.mark.parametrize("uncertainty", ["false", "true"])
+def test_weighted_rejections_are_not_the_switches(uncertainty: str) -> None:
+    """The Lyapunov weight's rejected steps remain with friction and the dead zone removed (README)."""
+    base = [f"plant.uncertainty={uncertainty}", 'controller.surface_weight="lyapunov"']
+    runs = [
+        closed_loop(load_design(DESIGNS / "paper-qismc.toml", base + extra)).run()
+        for extra in ([], ["plant.friction=false", 'plant.backlash="none"'])
+    ]
+    assert all(r.status == "ok" and r.stats is not None for r in runs)
+    with_switches, without = (r.stats.rejected_fraction for r in runs)
+    assert without > 0.5 * with_switches > 0.02

@@ -92,6 +92,13 @@ def _surface_precision(args: argparse.Namespace) -> int:
     return 0
 
 
+def _surface_weight(args: argparse.Namespace) -> int:
+    from hgdctl.app.bench_weight import surface_weight, table
+
+    print(table(surface_weight()))
+    return 0
+
+
 def _explore(args: argparse.Namespace) -> int:
     count("--repeat", args.repeat)
     if args.horizon is not None:
@@ -102,7 +109,8 @@ def _explore(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``bench`` and its subcommands: sim, events, explore, export, montecarlo, surface-precision, cli."""
+    """Add ``bench`` and its subcommands: sim, events, explore, export, montecarlo, surface-precision,
+    surface-weight, cli."""
     p = sub.add_parser(
         "bench",
         help="speed benchmarks, printed as ratios against same-run baselines",
@@ -207,6 +215,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="sampling period of designs without one (default %(default)s)",
     )
     b.set_defaults(handler=_surface_precision)
+
+    b = bsub.add_parser(
+        "surface-weight",
+        help="identity against Lyapunov surface weight: stiffness, RK4 step, adaptive steps and the paper's metrics",
+        description=(
+            "Run paper-qismc without and with Delta A, Delta B with surface weight identity and lyapunov, at default "
+            "accuracy (the adaptive method) and with fixed-step RK4 at its automatic step; print a Markdown table "
+            "of the largest |lambda| of the closed-loop Jacobian along the RK4 run, the RK4 step, the adaptive "
+            "run's accepted steps and rejected fraction, its true max |s|, overshoot, steady-state error and max |u|."
+        ),
+    )
+    b.set_defaults(handler=_surface_weight)
 
     b = bsub.add_parser(
         "explore",
