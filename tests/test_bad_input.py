@@ -323,6 +323,8 @@ CASES = [
         ("--rk4-dt: 0.001 s exceeds --horizon",),
     ),
     Case("bench-sim-repeat", ("bench", "sim", "--repeat", "0"), ("--repeat: must be a positive integer",)),
+    Case("bench-acc-horizon", ("bench", "accuracy", "--horizon", "0"), ("--horizon: must be a positive",)),
+    Case("bench-acc-repeat", ("bench", "accuracy", "--repeat", "0"), ("--repeat: must be a positive integer",)),
     Case("bench-mc-n", ("bench", "montecarlo", "--n", "0"), ("--n: must be a positive integer",)),
     Case("bench-mc-dt", ("bench", "montecarlo", "--dt", "inf"), ("--dt: must be a positive, finite number",)),
     Case("bench-export-calls", ("bench", "export", *D, "--calls", "0"), ("--calls: must be a positive integer",)),

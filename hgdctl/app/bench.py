@@ -59,7 +59,8 @@ def handwritten_parameters(cl) -> np.ndarray:  # noqa: ANN001 - ClosedLoop
     ].astype(float)
 
 
-def _best(fn, repeat: int, clock=time.perf_counter) -> float:  # noqa: ANN001 - a clock function
+def best_of(fn, repeat: int, clock=time.perf_counter) -> float:  # noqa: ANN001 - a clock function
+    """The shortest of ``repeat`` timings of ``fn()`` by ``clock`` (s)."""
     times = []
     for _ in range(repeat):
         t = clock()
@@ -138,8 +139,8 @@ def bench_sim(args: argparse.Namespace) -> int:
     t = time.perf_counter()
     cl.run()
     print(f"first call (generate + compile or load from cache): {time.perf_counter() - t:.3f} s")
-    ours = _best(cl.run, args.repeat, CPU)
-    ours_wall = _best(cl.run, args.repeat)
+    ours = best_of(cl.run, args.repeat, CPU)
+    ours_wall = best_of(cl.run, args.repeat)
     r = cl.run()
     ref = metrics(cl.run(rtol=1e-11, atol=1e-13))
     m = metrics(r)
@@ -153,7 +154,7 @@ def bench_sim(args: argparse.Namespace) -> int:
     print(f"  accuracy vs the same method at rtol 1e-11: every metric within {err_all:.1e} (true peaks included)")
     print(f"hgdctl default run           : {ours * 1e3:9.2f} ms  (CPU time of this process, best of {args.repeat})")
     off = _without_events(cl)
-    t_off = _best(lambda: _without_events(cl), args.repeat, CPU)
+    t_off = best_of(lambda: _without_events(cl), args.repeat, CPU)
     so = off.stats
     assert so is not None
     print(
@@ -168,7 +169,7 @@ def bench_sim(args: argparse.Namespace) -> int:
     prm = handwritten_parameters(cl)
     w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
     for events, t_ours, res in ((True, ours, r), (False, t_off, off)):
-        hand = _best(lambda events=events: hand_adaptive(hw, w0, prm, horizon, sim, events), args.repeat, CPU)
+        hand = best_of(lambda events=events: hand_adaptive(hw, w0, prm, horizon, sim, events), args.repeat, CPU)
         out, hst = hand_adaptive(hw, w0, prm, horizon, sim, events)
         hrej = hst[1] / (hst[0] + hst[1])
         label = "events on " if events else "events off"
@@ -190,12 +191,12 @@ def bench_sim(args: argparse.Namespace) -> int:
             chosen = h
             break
     assert chosen is not None
-    rk4 = _best(lambda: cl.run(dt=chosen, warn=False), max(2, args.repeat // 2), CPU)
+    rk4 = best_of(lambda: cl.run(dt=chosen, warn=False), max(2, args.repeat // 2), CPU)
     print(f"fixed RK4 at dt = {chosen:g} s     : {rk4 * 1e3:9.2f} ms  ({round(horizon / chosen)} steps)")
     print(f"  speed-up over RK4 at the same answer   : {rk4 / ours:9.1f}x  (target >= 50)")
     policy = cl.run(method="rk4", warn=False).dt  # the RK4 step policy's own choice (simulation.dt = 0)
     if policy != chosen:
-        t_policy = _best(lambda: cl.run(dt=policy, warn=False), max(2, args.repeat // 2), CPU)
+        t_policy = best_of(lambda: cl.run(dt=policy, warn=False), max(2, args.repeat // 2), CPU)
         print(
             f"fixed RK4 at its automatic step {policy:g} s: {t_policy * 1e3:9.2f} ms; speed-up over it "
             f"{t_policy / ours:.1f}x"
@@ -256,8 +257,8 @@ def bench_events(args: argparse.Namespace) -> int:
 
         ref = metrics(run(False, 1e-11, 1e-13))
         off, on = run(False), run(True)
-        t_off = _best(lambda run=run: run(False), args.repeat, CPU)
-        t_on = _best(lambda run=run: run(True), args.repeat, CPU)
+        t_off = best_of(lambda run=run: run(False), args.repeat, CPU)
+        t_on = best_of(lambda run=run: run(True), args.repeat, CPU)
         a, b = off.stats, on.stats
         assert a is not None and b is not None
         e_off, e_on = _metric_error(metrics(off), ref, KEYS), _metric_error(metrics(on), ref, KEYS)

@@ -92,6 +92,14 @@ def _surface_precision(args: argparse.Namespace) -> int:
     return 0
 
 
+def _accuracy(args: argparse.Namespace) -> int:
+    positive("--horizon", args.horizon, "s", "0.2")
+    count("--repeat", args.repeat)
+    from hgdctl.app.bench_accuracy import bench_accuracy
+
+    return bench_accuracy(args)
+
+
 def _explore(args: argparse.Namespace) -> int:
     count("--repeat", args.repeat)
     if args.horizon is not None:
@@ -102,7 +110,8 @@ def _explore(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``bench`` and its subcommands: sim, events, explore, export, montecarlo, surface-precision, cli."""
+    """Add ``bench`` and its subcommands: sim, events, accuracy, explore, export, montecarlo, surface-precision,
+    cli."""
     p = sub.add_parser(
         "bench",
         help="speed benchmarks, printed as ratios against same-run baselines",
@@ -145,6 +154,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
     b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
     b.set_defaults(handler=_events)
+
+    b = bsub.add_parser(
+        "accuracy",
+        help="the default tolerances against rtol 1e-11 and LSODA, the tableaus, the tolerance sweep (README tables)",
+        description=(
+            "Run the scenarios of tests/test_adaptive_loop.py (the paper's six continuous scenarios, the shipped "
+            "sampled-data designs) at the default tolerances; print, as Markdown, their CPU time, steps, rejected and "
+            "stability-limited fractions and the worst relative difference of their metrics from the same method at "
+            "rtol 1e-11 and from SciPy's LSODA; then the tableaus at matched accuracy, the linear plant against expm "
+            "and the tolerance sweep on paper QISMC. Progress on stderr; LSODA takes most of the time."
+        ),
+    )
+    b.add_argument(
+        "--horizon",
+        type=float,
+        default=0.2,
+        metavar="SECONDS",
+        help="simulated time of the timed runs, the tableaus and the sweep, and the continuous scenarios' "
+        "comparison with rtol 1e-11 (default %(default)s); it also caps the horizons of the LSODA references "
+        "(10 ms) and of the sampled-data designs' comparisons (2 to 20 ms)",
+    )
+    b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
+    b.set_defaults(handler=_accuracy)
 
     b = bsub.add_parser(
         "export",
