@@ -59,7 +59,8 @@ def handwritten_parameters(cl) -> np.ndarray:  # noqa: ANN001 - ClosedLoop
     ].astype(float)
 
 
-def _best(fn, repeat: int, clock=time.perf_counter) -> float:  # noqa: ANN001 - a clock function
+def best_of(fn, repeat: int, clock=time.perf_counter) -> float:  # noqa: ANN001 - a clock function
+    """The shortest of ``repeat`` timings of ``fn()`` by ``clock`` (s)."""
     times = []
     for _ in range(repeat):
         t = clock()
@@ -138,8 +139,8 @@ def bench_sim(args: argparse.Namespace) -> int:
     t = time.perf_counter()
     cl.run()
     print(f"first call (generate + compile or load from cache): {time.perf_counter() - t:.3f} s")
-    ours = _best(cl.run, args.repeat, CPU)
-    ours_wall = _best(cl.run, args.repeat)
+    ours = best_of(cl.run, args.repeat, CPU)
+    ours_wall = best_of(cl.run, args.repeat)
     r = cl.run()
     ref = metrics(cl.run(rtol=1e-11, atol=1e-13))
     m = metrics(r)
@@ -153,7 +154,7 @@ def bench_sim(args: argparse.Namespace) -> int:
     print(f"  accuracy vs the same method at rtol 1e-11: every metric within {err_all:.1e} (true peaks included)")
     print(f"hgdctl default run           : {ours * 1e3:9.2f} ms  (CPU time of this process, best of {args.repeat})")
     off = _without_events(cl)
-    t_off = _best(lambda: _without_events(cl), args.repeat, CPU)
+    t_off = best_of(lambda: _without_events(cl), args.repeat, CPU)
     so = off.stats
     assert so is not None
     print(
@@ -168,7 +169,7 @@ def bench_sim(args: argparse.Namespace) -> int:
     prm = handwritten_parameters(cl)
     w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
     for events, t_ours, res in ((True, ours, r), (False, t_off, off)):
-        hand = _best(lambda events=events: hand_adaptive(hw, w0, prm, horizon, sim, events), args.repeat, CPU)
+        hand = best_of(lambda events=events: hand_adaptive(hw, w0, prm, horizon, sim, events), args.repeat, CPU)
         out, hst = hand_adaptive(hw, w0, prm, horizon, sim, events)
         hrej = hst[1] / (hst[0] + hst[1])
         label = "events on " if events else "events off"
@@ -192,12 +193,12 @@ def bench_sim(args: argparse.Namespace) -> int:
             chosen = h
             break
     assert chosen is not None
-    rk4 = _best(lambda: cl.run(dt=chosen, warn=False), max(2, args.repeat // 2), CPU)
+    rk4 = best_of(lambda: cl.run(dt=chosen, warn=False), max(2, args.repeat // 2), CPU)
     print(f"fixed RK4 at dt = {chosen:g} s     : {rk4 * 1e3:9.2f} ms  ({round(horizon / chosen)} steps)")
     print(f"  speed-up over RK4 at the same answer   : {rk4 / ours:9.1f}x  (target >= 50)")
     policy = cl.run(method="rk4", warn=False).dt  # the RK4 step policy's own choice (simulation.dt = 0)
     if policy != chosen:
-        t_policy = _best(lambda: cl.run(dt=policy, warn=False), max(2, args.repeat // 2), CPU)
+        t_policy = best_of(lambda: cl.run(dt=policy, warn=False), max(2, args.repeat // 2), CPU)
         print(
             f"fixed RK4 at its automatic step {policy:g} s: {t_policy * 1e3:9.2f} ms; speed-up over it "
             f"{t_policy / ours:.1f}x"
@@ -252,8 +253,8 @@ def _gap_to_handwritten(design: Any, cl: Any, hw: ctypes.CDLL, prm: np.ndarray, 
         return e.run(w0, cl.parameters, dist, n_log, sim.log_period, rtol=sim.rtol, atol=sim.atol, method=sim.tableau)
 
     engine(no_interior)  # compile (or load from the cache)
-    t_full = _best(lambda: engine(path.engine), repeat, CPU)
-    t_none = _best(lambda: engine(no_interior), repeat, CPU)
+    t_full = best_of(lambda: engine(path.engine), repeat, CPU)
+    t_none = best_of(lambda: engine(no_interior), repeat, CPU)
     print(
         f"  the true peaks' interior point: {1 - t_none / t_full:5.1%} of the engine's CPU time "
         f"({t_full * 1e3:.2f} ms with it, {t_none * 1e3:.2f} ms without; the same steps)"
@@ -269,8 +270,8 @@ def _gap_to_handwritten(design: Any, cl: Any, hw: ctypes.CDLL, prm: np.ndarray, 
     hand_rk4()
     ours_end = np.r_[r.states[:, -1], r.z[-1], r.int_u2, r.int_e2]
     agree = float(np.max(np.abs(ours_end - out) / np.maximum(np.abs(out), 1e-300)))
-    t_ours = _best(lambda: short.run(dt=RHS_STEP, warn=False), max(2, repeat // 2), CPU)
-    t_hand = _best(hand_rk4, max(2, repeat // 2), CPU)
+    t_ours = best_of(lambda: short.run(dt=RHS_STEP, warn=False), max(2, repeat // 2), CPU)
+    t_hand = best_of(hand_rk4, max(2, repeat // 2), CPU)
     print(
         f"  right-hand side, RK4 at {RHS_STEP:g} s over {span:g} s: CasADi-generated (runtime parameters) "
         f"{t_ours * 1e3:.1f} ms, hand-written (constants) {t_hand * 1e3:.1f} ms, ratio {t_ours / t_hand:.2f}; "
@@ -306,8 +307,8 @@ def bench_events(args: argparse.Namespace) -> int:
 
         ref = metrics(run(False, 1e-11, 1e-13))
         off, on = run(False), run(True)
-        t_off = _best(lambda run=run: run(False), args.repeat, CPU)
-        t_on = _best(lambda run=run: run(True), args.repeat, CPU)
+        t_off = best_of(lambda run=run: run(False), args.repeat, CPU)
+        t_on = best_of(lambda run=run: run(True), args.repeat, CPU)
         a, b = off.stats, on.stats
         assert a is not None and b is not None
         e_off, e_on = _metric_error(metrics(off), ref, KEYS), _metric_error(metrics(on), ref, KEYS)
