@@ -25,6 +25,7 @@ from hgdctl.analysis.accuracy import (
     METRIC_RTOL,
     PEAK_KEYS,
     PEAK_RTOL,
+    RK4_CONVERGED,
     SAMPLED_HORIZONS,
     SWEEP_HEADER,
     SWEEP_RTOLS,
@@ -34,7 +35,9 @@ from hgdctl.analysis.accuracy import (
     exact_first_peak,
     expm_error,
     lsoda_continuous,
+    logged_metrics,
     lsoda_sampled,
+    rk4_converged,
     sweep_rows,
     sweep_table,
     table_after,
@@ -122,6 +125,22 @@ def test_sampled_designs_at_default_settings_match_lsoda(name: str, _: float, ho
     ref = lsoda_sampled(cl)
     _assert_close(metrics(cl.run()), ref, METRIC_RTOL, PEAK_RTOL, (name, "default vs LSODA"))
     _assert_close(metrics(cl.run(rtol=TIGHT_RTOL, atol=TIGHT_ATOL)), ref, REF_AGREE, PEAK_AGREE, (name, "tight"))
+
+
+RK4_SCENARIOS = [(f"paper-{k}", [f"plant.uncertainty={str(u).lower()}"], LSODA_HORIZON) for k, u in CONTINUOUS] + [
+    (name, [], horizon) for name, _, horizon in SAMPLED_HORIZONS
+]
+
+
+@pytest.mark.parametrize(("name", "over", "horizon"), RK4_SCENARIOS, ids=[f"{n}{o}" for n, o, _ in RK4_SCENARIOS])
+def test_default_settings_match_fixed_rk4_at_a_converged_step(name: str, over: list[str], horizon: float) -> None:
+    """Every scenario (over its LSODA horizon) against fixed RK4 at a step halved from its automatic one until two
+    halvings agree to a tenth of the requirement; extrema from the log on both sides (RK4 has no true peaks)."""
+    cl = closed_loop(load_design(f"designs/{name}.toml", [*over, f"simulation.horizon={horizon}"]))
+    ref, step, diff = rk4_converged(cl)
+    assert max(v for k, v in diff.items() if k not in PEAK_KEYS) <= RK4_CONVERGED * METRIC_RTOL, (step, diff)
+    assert max(diff[k] for k in PEAK_KEYS) <= RK4_CONVERGED * PEAK_RTOL, (step, diff)
+    _assert_close(logged_metrics(cl.run()), ref, METRIC_RTOL, PEAK_RTOL, (name, over, f"default vs RK4 at {step:g}"))
 
 
 def test_the_spike_with_delta_a_delta_b_is_a_true_peak_at_an_x2_crossing() -> None:

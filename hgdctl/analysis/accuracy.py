@@ -111,6 +111,43 @@ def failures(errs: Mapping[str, float], rtol: float = METRIC_RTOL, peak_rtol: fl
 
 
 # -- independent references -----------------------------------------------------------------------
+#: Fixed RK4 reference: halve the automatic step until two successive halvings agree to this fraction of the
+#: requirement (`METRIC_RTOL`, `PEAK_RTOL`), at most `RK4_HALVINGS` times.
+RK4_CONVERGED = 0.1
+RK4_HALVINGS = 12
+
+
+def logged_metrics(result: SimResult) -> Metrics:
+    """The metrics of a run with every extremum taken from its log (as RK4 reports them): like for like with RK4."""
+    return regulation_metrics(
+        result.time,
+        result.e,
+        result.u,
+        int_u2=result.int_u2,
+        int_e2=result.int_e2,
+        log_period=result.log_period,
+        u_cmd=result.u_cmd,
+    )
+
+
+def rk4_converged(cl: ClosedLoop) -> tuple[Metrics, float, dict[str, float]]:
+    """Fixed RK4 at a converged step: from the loop's automatic RK4 step, halved until the logged metrics of two
+    successive steps agree to `RK4_CONVERGED` of the requirement. Returns the logged metrics at the last step,
+    that step (s) and the relative differences of the last two (the evidence of convergence). A step that never
+    converges within `RK4_HALVINGS` halvings is returned as it is, with its differences."""
+    r = cl.run(method="rk4", warn=False)
+    h, prev = r.dt, logged_metrics(r)
+    diff: dict[str, float] = {}
+    for _ in range(RK4_HALVINGS):
+        h /= 2
+        cur = logged_metrics(cl.run(dt=h, warn=False))
+        diff = errors(prev, cur)
+        if not failures(diff, RK4_CONVERGED * METRIC_RTOL, RK4_CONVERGED * PEAK_RTOL):
+            break
+        prev = cur
+    return cur, h, diff
+
+
 def lsoda_continuous(cl: ClosedLoop) -> tuple[Metrics, float]:
     """Metrics of the continuous loop by LSODA on cl.rhs; also the time of the largest |u|."""
     import scipy.integrate

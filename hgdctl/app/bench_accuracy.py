@@ -30,7 +30,8 @@ TABLEAUS = ("tsit5", "dopri5", "bs3")
 TABLEAU_RTOLS = (1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10)
 #: The default-tolerance table's header line.
 HEADER = (
-    "| scenario | run (ms) | steps | rejected | stability-limited | vs rtol 1e-11 | vs LSODA | rtol 1e-11 vs LSODA |"
+    "| scenario | run (ms) | steps | rejected | stability-limited | vs rtol 1e-11 | vs LSODA | rtol 1e-11 vs LSODA "
+    "| vs RK4, extrema from the log (converged step) |"
 )
 
 
@@ -96,7 +97,7 @@ def default_table(args: argparse.Namespace) -> tuple[list[str], list[str]]:
         )
     scenarios += [(name, name, [], h_tight, h_lsoda) for name, h_tight, h_lsoda in A.SAMPLED_HORIZONS]
     scenarios = [(a, b, c, min(h, args.horizon), min(hl, args.horizon)) for a, b, c, h, hl in scenarios]
-    lines = [HEADER, "|---|---|---|---|---|---|---|---|"]
+    lines = [HEADER, "|---|---|---|---|---|---|---|---|---|"]
     rows: list[_Row] = []
     t_default = t_coarse = 0.0
     default_rtol = None
@@ -110,7 +111,7 @@ def default_table(args: argparse.Namespace) -> tuple[list[str], list[str]]:
         sampled = bool(sim.ts)
         row = _Row(f"{label} (ts = {A.rtol_label(sim.ts)})" if sampled else label, label)
         _progress(
-            f"[{i}/{len(scenarios)}] {row.label}: timing, rtol 1e-11 over {h_tight:g} s, LSODA over {h_lsoda:g} s"
+            f"[{i}/{len(scenarios)}] {row.label}: timing, rtol 1e-11 over {h_tight:g} s, LSODA and RK4 over {h_lsoda:g} s"
         )
         default_rtol = sim.rtol
         r = cl.run()
@@ -128,11 +129,14 @@ def default_table(args: argparse.Namespace) -> tuple[list[str], list[str]]:
         row.errors["default vs LSODA"] = A.errors(metrics(cls.run()), lref)
         row.errors["coarse vs LSODA"] = A.errors(metrics(cls.run(rtol=COARSE_RTOL)), lref)
         row.errors["tight vs LSODA"] = A.errors(metrics(cls.run(rtol=A.TIGHT_RTOL, atol=A.TIGHT_ATOL)), lref)
+        rk4, rk4_step, _ = A.rk4_converged(cls)
+        rk4_errors = A.errors(A.logged_metrics(cls.run()), rk4)
         rows.append(row)
         lines.append(
             f"| {row.label} | {t_run * 1e3:.1f} | {st.accepted} | {st.rejected_fraction * 100:.1f} % | "
             f"{st.stiff_fraction * 100:.1f} % | {_pair(row.errors['default vs rtol 1e-11'])} | "
-            f"{_pair(row.errors['default vs LSODA'])} | {_pair(row.errors['tight vs LSODA'])} |"
+            f"{_pair(row.errors['default vs LSODA'])} | {_pair(row.errors['tight vs LSODA'])} | "
+            f"{_pair(rk4_errors)} ({A.rtol_label(rk4_step)} s) |"
         )
     assert default_rtol is not None
     req = f"{A.rtol_label(A.METRIC_RTOL)} / {A.rtol_label(A.PEAK_RTOL)}"
@@ -235,7 +239,7 @@ def sweep_lines(args: argparse.Namespace) -> list[str]:
 
 def bench_accuracy(args: argparse.Namespace) -> int:
     """Handle ``hgdctl bench accuracy``: print the four parts (see the module docstring)."""
-    from hgdctl.analysis.accuracy import LSODA_HORIZON, SAMPLED_HORIZONS
+    from hgdctl.analysis.accuracy import LSODA_HORIZON, RK4_CONVERGED, SAMPLED_HORIZONS
 
     t0 = time.perf_counter()
     table, summary = default_table(args)
@@ -244,8 +248,9 @@ def bench_accuracy(args: argparse.Namespace) -> int:
     print(
         f"Default tolerances ({args.horizon:g} s runs; run: CPU time of this process, best of {args.repeat}; steps: "
         "accepted; accuracy: worst relative difference of the sums, integrals, means / the extrema; against rtol "
-        f"1e-11 over {args.horizon:g} s and LSODA over {min(LSODA_HORIZON, args.horizon) * 1e3:g} ms, the "
-        f"sampled-data designs over {sampled}):"
+        f"1e-11 over {args.horizon:g} s, LSODA and fixed RK4 over {min(LSODA_HORIZON, args.horizon) * 1e3:g} ms, "
+        f"the sampled-data designs over {sampled}; RK4 at its automatic step halved until two halvings agree to "
+        f"{RK4_CONVERGED:g} of the requirement, extrema from the log on both sides):"
     )
     print()
     print("\n".join(table))
