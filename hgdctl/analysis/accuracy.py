@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hgdctl.sim.adaptive import LAW_OUTPUTS, PLANT_OUTPUTS
-from hgdctl.sim.metrics import KEYS, LABELS, Metrics, regulation_metrics, with_true_peaks
+from hgdctl.sim.metrics import KEYS, LABELS, Metrics, metrics, regulation_metrics, with_true_peaks
 from hgdctl.sim.rkresult import Peaks
 
 if TYPE_CHECKING:
@@ -119,15 +119,7 @@ RK4_HALVINGS = 12
 
 def logged_metrics(result: SimResult) -> Metrics:
     """The metrics of a run with every extremum taken from its log (as RK4 reports them): like for like with RK4."""
-    return regulation_metrics(
-        result.time,
-        result.e,
-        result.u,
-        int_u2=result.int_u2,
-        int_e2=result.int_e2,
-        log_period=result.log_period,
-        u_cmd=result.u_cmd,
-    )
+    return metrics(result, true_peaks=False)
 
 
 def rk4_converged(cl: ClosedLoop) -> tuple[Metrics, float, dict[str, float]]:
@@ -294,7 +286,6 @@ def tolerance_slope(cl: ClosedLoop, rtols: Iterable[float] = SLOPE_RTOLS) -> tup
 # -- the tolerance sweep ----------------------------------------------------------------------------
 def tolerance_sweep(cl: ClosedLoop, rtols: Iterable[float] = SWEEP_RTOLS) -> dict[float, dict[str, float]]:
     """rtol -> every metric's relative error against the same method at `TIGHT_RTOL` (the default atol)."""
-    from hgdctl.sim.metrics import metrics
 
     ref = metrics(cl.run(rtol=TIGHT_RTOL, atol=TIGHT_ATOL))
     return {float(r): errors(metrics(cl.run(rtol=float(r))), ref) for r in rtols}

@@ -203,9 +203,9 @@ def regulation_metrics(
     )
 
 
-def metrics(result) -> Metrics:  # noqa: ANN001 - SimResult, imported lazily to keep this module standalone
+def metrics(result, true_peaks: bool = True) -> Metrics:  # noqa: ANN001 - SimResult, imported lazily (standalone)
     """Return the regulation `Metrics` of a `SimResult` (`Metrics.undefined` when it did not finish): extrema from
-    its true peaks when it has them."""
+    its true peaks when it has them, unless ``true_peaks`` is False (then from the log, as RK4 reports them)."""
     if result.status != "ok":
         return Metrics.undefined(result.status, result.log_period)
     m = regulation_metrics(
@@ -217,7 +217,7 @@ def metrics(result) -> Metrics:  # noqa: ANN001 - SimResult, imported lazily to 
         log_period=result.log_period,
         u_cmd=result.u_cmd,
     )
-    peaks = getattr(result, "peaks", None)
+    peaks = getattr(result, "peaks", None) if true_peaks else None
     return m if peaks is None else with_true_peaks(m, peaks, float(result.e[0]))
 
 
