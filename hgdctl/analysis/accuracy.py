@@ -286,7 +286,6 @@ def tolerance_slope(cl: ClosedLoop, rtols: Iterable[float] = SLOPE_RTOLS) -> tup
 # -- the tolerance sweep ----------------------------------------------------------------------------
 def tolerance_sweep(cl: ClosedLoop, rtols: Iterable[float] = SWEEP_RTOLS) -> dict[float, dict[str, float]]:
     """rtol -> every metric's relative error against the same method at `TIGHT_RTOL` (the default atol)."""
-
     ref = metrics(cl.run(rtol=TIGHT_RTOL, atol=TIGHT_ATOL))
     return {float(r): errors(metrics(cl.run(rtol=float(r))), ref) for r in rtols}
 
