@@ -270,6 +270,57 @@ def bench_events(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``bench stiff``: the methods compared, and the tight reference they are measured against.
+STIFF_BENCH_METHODS = ("tsit5", "auto", "rosenbrock23")
+STIFF_REFERENCE = (1e-11, 1e-13)
+
+
+def bench_stiff(args: argparse.Namespace) -> int:
+    """Handle ``hgdctl bench stiff``: tsit5 against auto (and rosenbrock23) on the paper's QISMC without the dead
+    zone, where the settling loop's stiff mode limits the explicit steps (CPU time, best of ``--repeat``)."""
+    from hgdctl.config.build import closed_loop
+    from hgdctl.config.design import load_design
+    from hgdctl.sim.metrics import KEYS, metrics
+
+    over = ['plant.backlash="none"', f"simulation.horizon={args.horizon!r}"]
+    cl = closed_loop(load_design("designs/paper-qismc.toml", over))
+    sim = cl.simulation
+    rtol, atol = STIFF_REFERENCE
+    ref = cl.run(tableau="tsit5", rtol=rtol, atol=atol)
+    keys = tuple(k for k in KEYS if isinstance(getattr(metrics(ref), k), float))
+    print(
+        f"paper-qismc, backlash none, {args.horizon:g} s, rtol {sim.rtol:g}, atol {sim.atol:g}, event location on; "
+        f"reference tsit5 at rtol {rtol:g}, atol {atol:g} ({ref.stats.accepted if ref.stats else 0} steps)"
+    )
+    print(
+        f"{'method':<13} {'steps':>8} {'rejected':>9} {'Rosenbrock':>10} {'switches':>8} {'rhs evals':>10} "
+        f"{'Jacobians':>9} {'CPU ms':>8}  worst metric vs reference"
+    )
+    rows = {}
+    for method in STIFF_BENCH_METHODS:
+        r = cl.run(tableau=method)
+        st = r.stats
+        assert st is not None
+        t = _best(lambda method=method: cl.run(tableau=method), args.repeat, CPU)
+        mr, mref = metrics(r), metrics(ref)
+        worst, key = 0.0, "-"
+        for k in keys:
+            d = _metric_error(mr, mref, (k,))
+            if d > worst:
+                worst, key = d, k
+        rows[method] = (st, t)
+        print(
+            f"{method:<13} {st.accepted:>8} {st.rejected:>9} {st.rosenbrock_steps:>10} {st.switches:>8} "
+            f"{st.rhs_evaluations:>10} {st.jacobian_evaluations:>9} {t * 1e3:>8.1f}  {worst:.1e} ({key}; {r.status})"
+        )
+    (a, ta), (b, tb) = rows["tsit5"], rows["auto"]
+    print(
+        f"auto / tsit5: steps {b.accepted / a.accepted:.2f}, rhs evaluations "
+        f"{b.rhs_evaluations / a.rhs_evaluations:.2f}, CPU time {tb / ta:.2f} (best of {args.repeat})"
+    )
+    return 0
+
+
 def bench_export(args: argparse.Namespace) -> int:
     """ns per exported step call: the generated C in a tight loop, a hand-written C law, and Python."""
     from hgdctl.config.design import load_design

@@ -62,6 +62,14 @@ def _events(args: argparse.Namespace) -> int:
     return bench_events(args)
 
 
+def _stiff(args: argparse.Namespace) -> int:
+    positive("--horizon", args.horizon, "s", "0.2")
+    count("--repeat", args.repeat)
+    from hgdctl.app.bench import bench_stiff
+
+    return bench_stiff(args)
+
+
 def _export(args: argparse.Namespace) -> int:
     count("--calls", args.calls)
     if args.ts is not None:
@@ -102,7 +110,7 @@ def _explore(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``bench`` and its subcommands: sim, events, explore, export, montecarlo, surface-precision, cli."""
+    """Add ``bench`` and its subcommands: sim, events, stiff, explore, export, montecarlo, surface-precision, cli."""
     p = sub.add_parser(
         "bench",
         help="speed benchmarks, printed as ratios against same-run baselines",
@@ -145,6 +153,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
     b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
     b.set_defaults(handler=_events)
+
+    b = bsub.add_parser(
+        "stiff",
+        help="tsit5 against auto (tsit5 switching to Rosenbrock23) on the settling QISMC loop without the dead zone",
+        description=(
+            "Run the paper's QISMC with backlash none, where the settling loop's stiff mode limits the explicit steps, "
+            "with tsit5, auto (tsit5 switching to Rosenbrock23 on the CasADi Jacobian while the stiffness test flags "
+            "its steps) and rosenbrock23 alone at the design's tolerances; print steps, rejections, rhs evaluations, "
+            "Jacobians, CPU time and the worst metric difference against tsit5 at rtol 1e-11."
+        ),
+    )
+    b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
+    b.add_argument("--repeat", type=int, default=3, metavar="N", help="timing repeats, the best is kept (default 3)")
+    b.set_defaults(handler=_stiff)
 
     b = bsub.add_parser(
         "export",

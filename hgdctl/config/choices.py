@@ -16,7 +16,7 @@ from hgdctl.model.backlash import BACKLASH_MODELS
 from hgdctl.model.params import COEFFICIENT_SETS
 from hgdctl.model.stiffness import STIFFNESS_MODELS
 from hgdctl.sim.spec import METHODS
-from hgdctl.sim.tableaus import TABLEAUS
+from hgdctl.sim.tableaus import METHOD_NAMES
 
 #: ``controller.kind`` -> the law's class (the only string -> class mapping of the laws).
 LAWS: dict[str, type[Law]] = {cls.kind: cls for cls in (NoLaw, Smc, Ismc, Qismc)}
@@ -33,7 +33,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("controller", "anti_windup"): ("applied", "none"),
     ("controller", "surface_weight"): ("identity", "lyapunov", "explicit"),
     ("simulation", "method"): METHODS,
-    ("simulation", "tableau"): tuple(TABLEAUS),
+    ("simulation", "tableau"): METHOD_NAMES,
     ("estimator", "kind"): ESTIMATOR_KINDS,
     ("estimator", "gain"): OBSERVER_GAINS,
 }

@@ -35,6 +35,7 @@ from hgdctl.model.sensing import SensingSpec
 from hgdctl.model.spec import DRIVE_DATA, PlantSpec
 from hgdctl.sim.integrators import RTOL_MIN
 from hgdctl.sim.spec import SimulationSpec
+from hgdctl.sim.tableaus import STIFF_METHODS
 
 __all__ = [
     "ControllerSpec",
@@ -351,6 +352,14 @@ def validate(d: Design) -> None:
     _need(s.max_step > 0, d, "simulation.max_step", f"must be > 0 (s), got {s.max_step:g}; e.g. 1e-3")
     _need(s.max_attempts >= 1, d, "simulation.max_attempts", f"must be >= 1, got {s.max_attempts}; e.g. 1000000")
     if s.ts > 0:
+        _need(
+            s.method != "adaptive" or s.tableau not in STIFF_METHODS,
+            d,
+            "simulation.tableau",
+            f"{s.tableau!r} is for continuous controllers; a sampled-data loop (ts > 0) integrates with an explicit "
+            "pair: use tsit5, dopri5 or bs3",
+            ("simulation.ts",),
+        )
         _need(
             _is_multiple(s.log_period, s.ts),
             d,

@@ -42,7 +42,7 @@ from hgdctl.sim.rkresult import AdaptiveResult as AdaptiveResult
 from hgdctl.sim.rkresult import Peaks as Peaks
 from hgdctl.sim.rkresult import SampledResult as SampledResult
 from hgdctl.sim.rkresult import StepStats as StepStats
-from hgdctl.sim.tableaus import TABLEAUS, Tableau
+from hgdctl.sim.tableaus import METHOD_NAMES, STIFF_METHODS, TABLEAUS
 
 #: Default method, measured on the paper's QISMC loop (fewest rhs evaluations at matched accuracy).
 DEFAULT_METHOD = "tsit5"
@@ -65,11 +65,14 @@ class IntegratorError(HgdctlError):
 
 
 # -- argument checks ---------------------------------------------------------------------------
-def check_method(method: str) -> Tableau:
-    """Return the tableau of a method name, or raise `IntegratorError`."""
-    if method not in TABLEAUS:
-        raise IntegratorError(f"method: unknown {method!r}; use one of {', '.join(sorted(TABLEAUS))}")
-    return TABLEAUS[method]
+def check_method(method: str, stiff: bool = True) -> str:
+    """Return a method name checked: an explicit pair of `TABLEAUS`, or (`stiff`) one of `STIFF_METHODS`;
+    else raise `IntegratorError`."""
+    names = METHOD_NAMES if stiff else tuple(TABLEAUS)
+    if method not in names:
+        extra = "" if stiff or method not in STIFF_METHODS else " (the stiff methods are for continuous loops only)"
+        raise IntegratorError(f"method: unknown {method!r}{extra}; use one of {', '.join(sorted(names))}")
+    return method
 
 
 def check_tolerances(rtol: float, atol: float | np.ndarray, nw: int) -> np.ndarray:
@@ -173,13 +176,17 @@ def _concat_outputs(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, sym, [out])
 
 
-def _c_functions(rhs: ca.Function, outputs: ca.Function, switching: Locked | None) -> list[ca.Function]:
+def _c_functions(
+    rhs: ca.Function, outputs: ca.Function, switching: Locked | None, jacobian: bool = False
+) -> list[ca.Function]:
     """The model's Functions as the engine's C calls them, common subexpressions merged across each one's outputs.
 
     ``ad_rhs`` (a stage), ``ad_rhs_y`` (the same and the outputs at that point: a step's last stage is its end)
     and ``ad_out``; with switching functions ``ad_rhs_m`` (a stage, modes held), ``ad_rhs_my`` (wdot, g, y),
     ``ad_g_m`` (g alone: event location) and ``ad_out_m``. Every one computes the same operations as the
     Functions it is made of (the merge only drops repeats), so the values are the same to the last bit.
+    With `jacobian` also ``ad_jac`` (w, p) -> d wdot / d w (dense, row-major: the Rosenbrock step's) and, with
+    switching functions, ``ad_jac_m`` (w, p, m) -> the mode-locked rhs's at the held modes.
     """
     w, p = rhs.sx_in()
     wd, y = rhs.call([w, p])[0], outputs.call([w, p])[0]
@@ -199,7 +206,19 @@ def _c_functions(rhs: ca.Function, outputs: ca.Function, switching: Locked | Non
             flatten("ad_g_m", ca.Function("ad_g_m", args, [g], names, ["g"])),
             flatten("ad_out_m", ca.Function("ad_out_m", args, [y], names, ["y"])),
         ]
+    if jacobian:
+        w, p = rhs.sx_in()
+        fns.append(flatten("ad_jac", ca.Function("ad_jac", [w, p], [_row_major_jacobian(rhs.call([w, p])[0], w)])))
+        if switching is not None:
+            w, p, m = switching.rhs.sx_in()
+            jm = _row_major_jacobian(switching.rhs.call([w, p, m])[0], w)
+            fns.append(flatten("ad_jac_m", ca.Function("ad_jac_m", [w, p, m], [jm], ["w", "p", "m"], ["jac"])))
     return fns
+
+
+def _row_major_jacobian(wdot: ca.SX, w: ca.SX) -> ca.SX:
+    """d wdot / d w, dense, as a column in row-major order (J[i nw + j] = d wdot_i / d w_j)."""
+    return ca.vec(ca.densify(ca.jacobian(wdot, w)).T)
 
 
 def _ptr(a: np.ndarray) -> ctypes._Pointer:
@@ -212,8 +231,10 @@ class _Engine:
     _driver = ""
     _entry = ""
 
+    _stiff = False  # the library has the stiff methods (`STIFF_METHODS`)
+
     def __init__(self, method: str, peak_points: int) -> None:
-        self.tableau = check_method(method)
+        self._method = check_method(method, self._stiff)
         if not (isinstance(peak_points, Integral) and 0 <= peak_points <= 64):
             raise IntegratorError(
                 f"peak_points: must be an integer in [0, 64], got {peak_points!r}; default {PEAK_POINTS}"
@@ -223,8 +244,8 @@ class _Engine:
 
     @property
     def method(self) -> str:
-        """Tableau name."""
-        return self.tableau.name
+        """Method name: a tableau's, or ``auto`` / ``rosenbrock23`` (continuous loops)."""
+        return self._method
 
     def _functions(self) -> tuple[list[ca.Function], Mapping[str, int | str], str, str]:  # pragma: no cover
         raise NotImplementedError
@@ -233,11 +254,11 @@ class _Engine:
         """The compiled library of this model, every method in it (built once, cached on disk by content)."""
         if self._lib is None:
             fns, sizes, name, extra = self._functions()
-            self._lib = build_library(render_source(fns, name, sizes, self._driver, extra), name)
+            self._lib = build_library(render_source(fns, name, sizes, self._driver, extra, self._stiff), name)
         return self._lib
 
     def _entry_point(self, method: str | None = None):
-        f = getattr(self.library(), f"{self._entry}_{check_method(method).name if method else self.method}")
+        f = getattr(self.library(), f"{self._entry}_{check_method(method, self._stiff) if method else self.method}")
         f.restype = ctypes.c_int
         return f
 
@@ -254,7 +275,9 @@ class AdaptiveLoop(_Engine):
         (w, p) -> y1, y2, ...: outputs logged and peaked (each flattened, concatenated in
         order, named after the Function's outputs). None: no outputs.
     method : str
-        ``tsit5`` (default), ``dopri5`` or ``bs3`` (see `hgdctl.sim.tableaus`).
+        ``tsit5`` (default), ``dopri5`` or ``bs3`` (see `hgdctl.sim.tableaus`), or a stiff method
+        (`STIFF_METHODS`): ``rosenbrock23`` (on the rhs's CasADi Jacobian) or ``auto`` (tsit5 switching to
+        rosenbrock23 where its steps are stability-limited, and back).
     peak_points : int
         Interior dense-output points per accepted step for the true peaks (default
         `PEAK_POINTS`, at theta = i / (peak_points + 1)); the step ends always count.
@@ -271,6 +294,7 @@ class AdaptiveLoop(_Engine):
 
     _driver = "run_continuous.c.in"
     _entry = "hgd_ad_cont"
+    _stiff = True
 
     def __init__(
         self,
@@ -303,7 +327,7 @@ class AdaptiveLoop(_Engine):
 
     def _functions(self) -> tuple[list[ca.Function], dict[str, int | str], str, str]:
         sw = self.switching
-        fns = _c_functions(self.rhs, self.outputs, sw)
+        fns = _c_functions(self.rhs, self.outputs, sw, jacobian=True)
         sizes: dict[str, int | str] = {"NW": self.nw, "NQ": self.npar, "NY": self.ny}
         if sw is not None:
             sizes |= {"NE": sw.count, "AD_KINDS": "{" + ", ".join(str(KIND_CODES[k]) for k in sw.kinds) + "}"}
@@ -389,7 +413,7 @@ class AdaptiveLoop(_Engine):
             peaks=peaks_from(pk[: 4 * self.ny], self.output_names, self.peak_points),
             stats=stats,
             status=STATUS[code],
-            method=check_method(method).name if method else self.method,
+            method=check_method(method) if method else self.method,
             rtol=float(rtol),
             atol=atol_v,
             n_logged=int(st[STAT_SLOTS.index("logged")]),
@@ -576,7 +600,7 @@ class SampledLoop(_Engine):
             peaks=peaks_from(pk[: 4 * self.ny], self.output_names, self.peak_points),
             stats=stats_from(st),
             status=STATUS[code],
-            method=check_method(method).name if method else self.method,
+            method=check_method(method) if method else self.method,
             rtol=float(rtol),
             atol=atol_v,
             n_logged=int(st[STAT_SLOTS.index("logged")]),

@@ -154,10 +154,7 @@ class SimResult:
         st = self.stats
         text = f"adaptive {self.tableau}, rtol {self.rtol:g}, atol {self.atol:g}"
         if st is not None:
-            text += (
-                f": {st.accepted} steps, {st.rejected} rejected ({st.rejected_fraction:.1%}), smallest "
-                f"{st.min_step:.3g} s, {st.rhs_evaluations} rhs evaluations"
-            )
+            text += f": {st.summary}"
         return text
 
     @property

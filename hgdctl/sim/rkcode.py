@@ -35,8 +35,61 @@ def _combination(coeffs: np.ndarray, var: str = "K[{i}][n]") -> str:
     return " + ".join(terms) if terms else "0.0"
 
 
-def render_method(tab: Tableau) -> str:
-    """C of one method: dense output and the segment integrator (templates/rk_method.c.in)."""
+#: The explicit pair's stiffness test, rendered into every explicit segment (templates/rk_method.c.in).
+STIFF_TEST = """\
+    { /* stiffness estimate h |lambda| ~ h |f(y1) - f(ys)| / |y1 - ys| (Hairer's DOPRI5 test) */
+      double num = 0.0, den = 0.0;
+      for (int n = 0; n < NW; ++n) {
+        double a = K[{S} - 1][n] - K[{S} - 2][n], b = y1[n] - ys[n];
+        num += a * a;
+        den += b * b;
+      }
+      if (den > 0.0 && h * h * num > {lim} * {lim} * den) c->nstiff++;
+    }"""
+
+#: Method "auto": the explicit pair of its non-stiff steps (its segment is rendered with the Rosenbrock step in).
+AUTO_EXPLICIT = "tsit5"
+
+#: The combined segment's accepted step: the Rosenbrock piece into the stage rows and the switch back, or the
+#: explicit pair's stiffness test and the switch to Rosenbrock23.
+AUTO_ACCEPT = """\
+    if (was_ros) { /* a Rosenbrock step: its dense output into the stage rows; back to the explicit pair? */
+      c->nros++;
+      memcpy(fe, K[{S} - 1], sizeof(fe));
+      ad_ros_pieces(K, rk1, rk2);
+      if (c->ros_auto) {
+        double hr = hnew * ad_rho(c, J, y);
+        if (hr < AD_AUTO_BACK * {lim}) {
+          if (++c->soft_run >= AD_AUTO_TO_EXPLICIT) {
+            c->ros = 0;
+            c->nswitch++;
+            c->soft_run = c->stiff_run = 0;
+          }
+        } else
+          c->soft_run = 0;
+      }
+      jac_ok = 0;
+    } else {
+      double num = 0.0, den = 0.0;
+      for (int n = 0; n < NW; ++n) {
+        double a = K[{S} - 1][n] - K[{S} - 2][n], b = y1[n] - ys[n];
+        num += a * a;
+        den += b * b;
+      }
+      if (den > 0.0 && h * h * num > {lim} * {lim} * den) {
+        c->nstiff++;
+        if (c->ros_auto && ++c->stiff_run >= AD_AUTO_TO_ROS) {
+          c->ros = 1;
+          c->nswitch++;
+          c->soft_run = c->stiff_run = 0;
+        }
+      } else
+        c->stiff_run = 0;
+    }"""
+
+
+def _method_fields(tab: Tableau) -> dict[str, str | int]:
+    """Substitutions of templates/rk_method.c.in for the explicit pair `tab`."""
     s = tab.stages
     stages = []
     for i in range(1, s):
@@ -56,7 +109,8 @@ def render_method(tab: Tableau) -> str:
     k = tab.error_order + 1
     beta = PI_BETA_K / k
     used = [i for i in range(s) if np.any(tab.dense[i] != 0.0)]
-    return Template((TEMPLATES / "rk_method.c.in").read_text()).substitute(
+    lim = _lit(STIFF_FRACTION * tab.real_stability_limit)
+    return dict(
         M=tab.name,
         title=tab.title,
         S=s,
@@ -67,14 +121,88 @@ def render_method(tab: Tableau) -> str:
         expo1=_lit(1.0 / k - 0.75 * beta),
         beta=_lit(beta),
         hinit_order=k,
-        stiff_limit=_lit(STIFF_FRACTION * tab.real_stability_limit),
+        stiffness=STIFF_TEST.replace("{S}", str(s)).replace("{lim}", lim),
+        locals="",
+        fend=f"K[{s} - 1]",
+        fsal=f"prev.K[{s} - 1]",
     )
 
 
+def render_method(tab: Tableau) -> str:
+    """C of one method: dense output and the segment integrator (templates/rk_method.c.in)."""
+    return Template((TEMPLATES / "rk_method.c.in").read_text()).substitute(_method_fields(tab))
+
+
+def ros_rows(tab: Tableau) -> tuple[np.ndarray, np.ndarray]:
+    """CA, CB with sum_i P_i(th) CA_i = th and sum_i P_i(th) CB_i = th^2 for the dense weights P_i of `tab`.
+
+    The least-norm solution over all stage rows: a Rosenbrock step's continuous extension y + h (th A + th^2 B)
+    is then `tab`'s dense output of the rows K_i = CA_i A + CB_i B.
+    """
+    target = np.zeros((tab.dense.shape[1], 2))
+    target[0, 0] = target[1, 1] = 1.0
+    x, *_ = np.linalg.lstsq(tab.dense.T, target, rcond=None)
+    if not np.allclose(tab.dense.T @ x, target, rtol=0.0, atol=1e-13):
+        raise ValueError(f"{tab.name}: its dense output cannot represent a quadratic")
+    return x[:, 0], x[:, 1]
+
+
+def _c_array(v: np.ndarray) -> str:
+    return "{" + ", ".join(_lit(a) for a in v) + "}"
+
+
+def render_stiff(tab: Tableau) -> str:
+    """C of the Rosenbrock step (templates/rk_rosenbrock.c.in) and the combined segment ``auto_segment``.
+
+    The segment is templates/rk_method.c.in rendered for the explicit pair `tab` with a Rosenbrock23 step
+    beside its stages (``c->ros`` chooses per step): one copy of the log, peaks, events and statuses.
+    """
+    f = _method_fields(tab)
+    s = tab.stages
+    ca_, cb_ = ros_rows(tab)
+    ros = Template((TEMPLATES / "rk_rosenbrock.c.in").read_text()).substitute(
+        S=s, EXPLICIT=tab.name, ros_ca=_c_array(ca_), ros_cb=_c_array(cb_)
+    )
+    lim = _lit(STIFF_FRACTION * tab.real_stability_limit)
+    explicit = "\n".join("  " + line for line in str(f["stages"]).split("\n"))
+    f |= dict(
+        M="auto",
+        title=f"{tab.title} switching to Rosenbrock23 when stiff",
+        stages=(
+            "    was_ros = c->ros;\n"
+            f"    double ex1 = was_ros ? AD_ROS_EXPO : {f['expo1']}, bet = was_ros ? 0.0 : {f['beta']};\n"
+            "    if (was_ros) {\n"
+            "      if (ad_ros_step(c, y, q, h, K[0], J, &jac_ok, rk1, rk2, y1, K[" + str(s) + " - 1], er))\n"
+            "        for (int n = 0; n < NW; ++n) er[n] = y1[n] = NAN; /* W singular: rejected, h shrinks */\n"
+            "    } else {\n" + explicit + "\n    }"
+        ),
+        error_terms=f"was_ros ? er[n] : ({f['error_terms']})",
+        expo1="ex1",
+        beta="bet",
+        hinit_order="(c->ros ? 3 : " + str(f["hinit_order"]) + ")",
+        stiffness=AUTO_ACCEPT.replace("{S}", str(s)).replace("{lim}", lim),
+        locals="\n  double rk1[NW], rk2[NW], er[NW], fe[NW], J[NW * NW]; /* the Rosenbrock step's */\n"
+        "  int jac_ok = 0, was_ros = 0;",
+        fend="(was_ros ? fe : K[" + str(s) + " - 1])",
+        fsal="(was_ros ? fe : prev.K[" + str(s) + " - 1])",
+    )
+    return ros + "\n" + Template((TEMPLATES / "rk_method.c.in").read_text()).substitute(f)
+
+
 def render_source(
-    functions: list[ca.Function], name: str, sizes: Mapping[str, int | str], driver: str, extra: str = ""
+    functions: list[ca.Function],
+    name: str,
+    sizes: Mapping[str, int | str],
+    driver: str,
+    extra: str = "",
+    stiff: bool = False,
 ) -> str:
-    """One translation unit: CasADi C of `functions`, sizes, the common part, `extra`, every method and its driver."""
+    """One translation unit: CasADi C of `functions`, sizes, the common part, `extra`, every method and its driver.
+
+    With `stiff` (a continuous loop whose `functions` include ``ad_jac``, and ``ad_jac_m`` with switching
+    functions) also the methods ``auto`` and ``rosenbrock23``: both run the combined segment (`render_stiff`),
+    ``rosenbrock23`` with the Rosenbrock step only.
+    """
     sizes = {
         "SZ_ARG": max(f.sz_arg() for f in functions),
         "SZ_RES": max(f.sz_res() for f in functions),
@@ -86,5 +214,9 @@ def render_source(
     parts += [(TEMPLATES / "rk_common.c.in").read_text(), extra]
     body = (TEMPLATES / driver).read_text()
     for tab in TABLEAUS.values():
-        parts += [render_method(tab), Template(body).substitute(M=tab.name)]
+        parts += [render_method(tab), Template(body).substitute(M=tab.name, SEG=tab.name, init="")]
+    if stiff:
+        parts.append(render_stiff(TABLEAUS[AUTO_EXPLICIT]))
+        parts.append(Template(body).substitute(M="auto", SEG="auto", init="\n  c.ros_auto = 1;"))
+        parts.append(Template(body).substitute(M="rosenbrock23", SEG="auto", init="\n  c.ros = 1;"))
     return "\n".join(parts)

@@ -32,6 +32,10 @@ STAT_SLOTS = (
     "flips",
     "event_rhs",
     "chatter",
+    "ros",
+    "jacobians",
+    "lu",
+    "switches",
 )
 
 
@@ -70,6 +74,33 @@ class StepStats:
     chattering: int = 0
     """1 when a mode switched back and forth (AD_CHATTER events <= 2 steps apart) and the run went on without
     events; else 0."""
+    rosenbrock_steps: int = 0
+    """Accepted steps taken by the Rosenbrock23 step (methods ``auto`` and ``rosenbrock23``; among `accepted`)."""
+    jacobian_evaluations: int = 0
+    """Jacobians of the rhs evaluated (one per accepted Rosenbrock step's start; not among `rhs_evaluations`)."""
+    lu_decompositions: int = 0
+    """LU decompositions of W = I - h d J (one per attempted Rosenbrock step)."""
+    switches: int = 0
+    """Switches between the explicit pair and Rosenbrock23 (method ``auto``)."""
+
+    @property
+    def explicit_steps(self) -> int:
+        """Accepted steps taken by the explicit pair."""
+        return self.accepted - self.rosenbrock_steps
+
+    @property
+    def summary(self) -> str:
+        """One line: steps, rejections, smallest step, rhs evaluations; the stiff methods' counts when nonzero."""
+        text = (
+            f"{self.accepted} steps, {self.rejected} rejected ({self.rejected_fraction:.1%}), smallest "
+            f"{self.min_step:.3g} s, {self.rhs_evaluations} rhs evaluations"
+        )
+        if self.rosenbrock_steps or self.jacobian_evaluations or self.switches:
+            text += (
+                f" ({self.explicit_steps} explicit, {self.rosenbrock_steps} Rosenbrock steps, "
+                f"{self.jacobian_evaluations} Jacobians, {self.lu_decompositions} LU, {self.switches} switches)"
+            )
+        return text
 
     @property
     def rejected_fraction(self) -> float:
@@ -199,4 +230,8 @@ def stats_from(st: np.ndarray) -> StepStats:
         mode_flips=int(v["flips"]),
         event_evaluations=int(v["event_rhs"]),
         chattering=int(v["chatter"]),
+        rosenbrock_steps=int(v["ros"]),
+        jacobian_evaluations=int(v["jacobians"]),
+        lu_decompositions=int(v["lu"]),
+        switches=int(v["switches"]),
     )

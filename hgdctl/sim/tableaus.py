@@ -260,3 +260,13 @@ def _bs3() -> Tableau:
 
 #: The pairs by ``method=`` name.
 TABLEAUS: dict[str, Tableau] = {t.name: t for t in (_dopri5(), _tsit5(), _bs3())}
+
+
+#: Methods of a continuous loop besides the explicit pairs (`hgdctl.sim.integrators.AdaptiveLoop`; sampled-data
+#: loops are explicit only): ``rosenbrock23``, the L-stable linearly implicit Rosenbrock 2(3) of Shampine & Reichelt
+#: (1997, MATLAB's ode23s) on the rhs's exact CasADi Jacobian, and ``auto``, tsit5 switching to rosenbrock23 while the
+#: stiffness test flags its steps and back once the explicit pair's stability limit no longer binds
+#: (templates/rk_rosenbrock.c.in).
+STIFF_METHODS = ("auto", "rosenbrock23")
+#: Every method name of ``method=`` / ``simulation.tableau``.
+METHOD_NAMES = (*TABLEAUS, *STIFF_METHODS)

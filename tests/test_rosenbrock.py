@@ -1,0 +1,174 @@
+"""The stiff methods of the continuous engine (Rosenbrock23 and ``auto``) against independent answers: expm, the
+fitted order on an exact solution, the explicit pair at tight tolerance; and the explicit default unchanged."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.special
+
+from hgdctl.config.build import closed_loop
+from hgdctl.config.design import load_design
+from hgdctl.sim.integrators import AdaptiveLoop, IntegratorError, SampledLoop
+from hgdctl.sim.metrics import KEYS, metrics
+from hgdctl.sim.rkresult import StepStats
+
+#: Stiff linear system (eigenvalues -1, -1e6) at rtol 1e-8 vs expm: largest error over the log (states of size 1).
+STIFF_EXPM_ATOL = 1e-6
+#: ... and auto's rhs evaluations at most this fraction of tsit5's (measured 1 206 against 3 422 300).
+STIFF_EVAL_FRACTION = 1e-2
+#: Fitted orders (global error at fixed steps ~ h^2, one step's dense output ~ h^3) within this of the theory.
+ORDER_TOL = 0.2
+#: Paper QISMC without the dead zone, 0.05 s: auto against tsit5, relative, per metric (peaks: PEAK_RTOL).
+METRIC_RTOL = 1e-4
+PEAK_RTOL = 1e-3
+#: ... auto's rhs evaluations at most this fraction of tsit5's at the default rtol (measured 194 993 / 983 673).
+QISMC_EVAL_FRACTION = 1 / 3
+
+PAPER = "designs/paper-qismc.toml"
+STIFF_QISMC = ['plant.backlash="none"', "simulation.horizon=0.05"]
+
+
+def _stiff_linear() -> tuple[AdaptiveLoop, np.ndarray]:
+    """w' = M w with M = T diag(-1, -1e6) T^-1 (both states see both modes)."""
+    t = np.array([[1.0, 2.0], [-0.5, 1.0]])
+    m = t @ np.diag([-1.0, -1e6]) @ np.linalg.inv(t)
+    w, p = ca.SX.sym("w", 2), ca.SX.sym("p")
+    rhs = ca.Function("stiff", [w, p], [ca.mtimes(ca.DM(m), w) + ca.vertcat(p, 0.0)])
+    out = ca.Function("y", [w, p], [w[0] + w[1]], ["w", "p"], ["s"])
+    return AdaptiveLoop(rhs, out), m
+
+
+def _relative(a: float, b: float) -> float:
+    return 0.0 if a == b else abs(a - b) / max(abs(b), 1e-300)
+
+
+def _worst(a, b) -> dict[str, float]:  # noqa: ANN001 - two Metrics
+    """Relative difference of every float metric of a against b."""
+    out = {}
+    for k in KEYS:
+        va, vb = getattr(a, k), getattr(b, k)
+        if isinstance(va, float) and np.isfinite(vb):
+            out[k] = _relative(va, vb)
+    return out
+
+
+@pytest.mark.parametrize("method", ["auto", "rosenbrock23"])
+def test_stiff_linear_system_matches_expm(method: str) -> None:
+    loop, m = _stiff_linear()
+    w0 = np.array([1.0, 1.0])
+    r = loop.run(w0, [0.0], None, 20, 0.1, rtol=1e-8, atol=1e-12, method=method)
+    assert r.ok and r.method == method
+    exact = np.array([scipy.linalg.expm(m * t) @ w0 for t in r.time])
+    assert np.max(np.abs(r.states - exact)) < STIFF_EXPM_ATOL
+    st = r.stats
+    assert st.rosenbrock_steps > 0 and st.jacobian_evaluations >= st.rosenbrock_steps > 0
+    assert st.lu_decompositions >= st.rosenbrock_steps  # one per attempt, rejected ones too
+    if method == "auto":
+        assert st.switches >= 1 and st.explicit_steps > 0  # tsit5 through the fast transient, then Rosenbrock23
+        ref = loop.run(w0, [0.0], None, 20, 0.1, rtol=1e-8, atol=1e-12, method="tsit5")
+        assert ref.stats.rosenbrock_steps == ref.stats.jacobian_evaluations == ref.stats.switches == 0
+        assert st.rhs_evaluations < STIFF_EVAL_FRACTION * ref.stats.rhs_evaluations
+    else:
+        assert st.explicit_steps == 0 and st.switches == 0
+    assert "Rosenbrock steps" in st.summary and "Jacobians" in st.summary
+
+
+def test_rosenbrock23_order_two_at_fixed_steps() -> None:
+    """Euler's rigid body (exact: Jacobi sn, cn, dn with m = 0.51): global error ~ h^2, dense output's local ~ h^3."""
+    w, p = ca.SX.sym("w", 3), ca.SX.sym("p")
+    rhs = ca.Function("rigid", [w, p], [ca.vertcat(w[1] * w[2], -w[0] * w[2], -p * w[0] * w[1])])
+    loop = AdaptiveLoop(rhs, None, method="rosenbrock23")
+    w0 = [0.0, 1.0, 1.0]
+
+    def exact(t: float) -> np.ndarray:
+        return np.array(scipy.special.ellipj(t, 0.51)[:3])
+
+    horizon, steps = 4.0, np.array([160, 320, 640])
+    global_err = []
+    for n in steps:
+        r = loop.run(w0, [0.51], None, 1, horizon, fixed_step=horizon / n)
+        assert r.ok and r.stats.accepted == r.stats.rosenbrock_steps == n
+        global_err.append(np.max(np.abs(r.states[-1] - exact(horizon))))
+    assert abs(np.polyfit(np.log(horizon / steps), np.log(global_err), 1)[0] - 2.0) < ORDER_TOL
+    hs = np.array([0.2, 0.1, 0.05])
+    dense_err = []
+    for h in hs:
+        r = loop.run(w0, [0.51], None, 3, h / 3, fixed_step=h)
+        assert r.stats.accepted == 1
+        dense_err.append(np.max(np.abs(r.states[1] - exact(h / 3))))
+    assert abs(np.polyfit(np.log(hs), np.log(dense_err), 1)[0] - 3.0) < ORDER_TOL
+
+
+@pytest.fixture(scope="module")
+def stiff_qismc():
+    """Paper QISMC without the dead zone over 0.05 s (the settling loop's stiff mode), with event location."""
+    return closed_loop(load_design(PAPER, STIFF_QISMC))
+
+
+def test_auto_on_settling_qismc_matches_tsit5_with_far_fewer_evaluations(stiff_qismc) -> None:  # noqa: ANN001
+    cl = stiff_qismc
+    explicit, auto = cl.run(tableau="tsit5"), cl.run(tableau="auto")
+    assert explicit.status == auto.status == "ok" and auto.tableau == "auto"
+    a, e = auto.stats, explicit.stats
+    assert a is not None and e is not None
+    assert a.rosenbrock_steps > 0 and a.switches >= 1 and a.events > 0
+    assert a.rhs_evaluations < QISMC_EVAL_FRACTION * e.rhs_evaluations
+    assert a.accepted < QISMC_EVAL_FRACTION * e.accepted
+    for k, d in _worst(metrics(auto), metrics(explicit)).items():
+        assert d < (PEAK_RTOL if k.startswith("max_") else METRIC_RTOL), (k, d)
+    # Against the tight explicit answer: auto at rtol 1e-9 (its error is then the explicit part's).
+    ref, tight = cl.run(tableau="tsit5", rtol=1e-11, atol=1e-13), cl.run(tableau="auto", rtol=1e-9)
+    for k, d in _worst(metrics(tight), metrics(ref)).items():
+        assert d < (PEAK_RTOL if k.startswith("max_") else METRIC_RTOL), (k, d)
+    assert "Rosenbrock steps" in auto.integration and "Rosenbrock" not in explicit.integration
+
+
+def test_auto_through_the_design_file(stiff_qismc) -> None:  # noqa: ANN001
+    cl = closed_loop(load_design(PAPER, [*STIFF_QISMC, 'simulation.tableau="auto"']))
+    r, same = cl.run(), stiff_qismc.run(tableau="auto")
+    assert r.tableau == "auto" and r.int_e2 == same.int_e2 and r.stats == same.stats
+
+
+def test_tsit5_default_bit_identical_to_the_explicit_engine() -> None:
+    """Paper QISMC at the defaults, as measured on the engine before the stiff methods (commit 280cc16)."""
+    r = closed_loop(load_design(PAPER)).run()
+    st = r.stats
+    assert st is not None and r.tableau == "tsit5"
+    assert repr(r.int_e2) == "5.714240731017175e-06"
+    assert (st.accepted, st.rejected, st.rhs_evaluations, st.output_evaluations) == (17078, 916, 117801, 20989)
+    assert (st.stiff_steps, st.events) == (684, 1010)
+    assert st.rosenbrock_steps == st.jacobian_evaluations == st.lu_decompositions == st.switches == 0
+    assert "Rosenbrock" not in st.summary
+
+
+def test_sampled_loops_are_explicit_only() -> None:
+    x, u, p = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p", 0)
+    plant = ca.Function("plant", [x, u, p], [-x + u])
+    ctrl = ca.Function("ctrl", [x, ca.SX.sym("z", 0), ca.SX.sym("pc", 0)], [-x, ca.SX(0, 1)])
+    with pytest.raises(IntegratorError, match="continuous loops only"):
+        SampledLoop(plant, ctrl, method="auto")
+
+
+def test_stats_default_to_zero_for_the_stiff_slots() -> None:
+    st = StepStats(1, 0, 6, 2, 1e-3, 1e-3, 0, 0, 0, 1.0)
+    assert st.explicit_steps == 1 and "Jacobians" not in st.summary
+
+
+def test_a_sampled_design_refuses_the_stiff_methods() -> None:
+    from hgdctl.core.errors import DesignError
+
+    with pytest.raises(DesignError, match="simulation.tableau"):
+        load_design(PAPER, ["simulation.ts=1e-5", 'simulation.tableau="auto"'])
+
+
+def test_bench_stiff_prints_both_methods(capsys: pytest.CaptureFixture) -> None:
+    from hgdctl.app.cli import main
+
+    assert main(["bench", "stiff", "--horizon", "0.005", "--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line.split() for line in out.splitlines() if line.split()[:1] in (["tsit5"], ["auto"])}
+    assert set(rows) == {"tsit5", "auto"} and "auto / tsit5: steps" in out
+    assert rows["tsit5"][3] == rows["tsit5"][6] == "0"  # no Rosenbrock step, no Jacobian
