@@ -172,3 +172,31 @@ def test_bench_stiff_prints_both_methods(capsys: pytest.CaptureFixture) -> None:
     rows = {line.split()[0]: line.split() for line in out.splitlines() if line.split()[:1] in (["tsit5"], ["auto"])}
     assert set(rows) == {"tsit5", "auto"} and "auto / tsit5: steps" in out
     assert rows["tsit5"][3] == rows["tsit5"][6] == "0"  # no Rosenbrock step, no Jacobian
+
+
+#: A stiff relaxation to sign(t - 0.5) (rate 1e4 1/s) at rtol 1e-8 vs its closed form, with event location: the
+#: log (measured 2.5e-11 auto, 2.7e-12 rosenbrock23), and the true peaks (the explicit transient's own error,
+#: 1.3e-8, as tsit5's alone).
+EVENT_ATOL = 1e-9
+EVENT_PEAK_ATOL = 1e-7
+
+
+@pytest.mark.parametrize("method", ["auto", "rosenbrock23"])
+def test_stiff_relaxation_with_a_switch_located_as_an_event(method: str) -> None:
+    """x' = -lam (x - sign(t - 0.5)), t' = 1: the Jacobian is the mode-locked rhs's, the jump an event."""
+    lam = 1e4
+    w, p = ca.SX.sym("w", 2), ca.SX.sym("p")
+    rhs = ca.Function("relax", [w, p], [ca.vertcat(-lam * (w[0] - ca.sign(w[1] - 0.5)), 1.0)])
+    loop = AdaptiveLoop(rhs, ca.Function("y", [w, p], [w[0]], ["w", "p"], ["x"]))
+
+    def exact(t: np.ndarray) -> np.ndarray:
+        a = -1.0 + 2.0 * np.exp(-lam * np.minimum(t, 0.5))
+        return np.where(t < 0.5, a, 1.0 + (a - 1.0) * np.exp(-lam * np.maximum(t - 0.5, 0.0)))
+
+    r = loop.run([1.0, 0.0], [0.0], None, 100, 0.01, rtol=1e-8, atol=1e-12, method=method)
+    assert r.ok and r.stats.events >= 1 and r.stats.rosenbrock_steps > 0
+    assert np.max(np.abs(r.states[:, 0] - exact(r.time))) < EVENT_ATOL
+    assert abs(r.peaks.min("x") + 1.0) < EVENT_PEAK_ATOL and abs(r.peaks.max("x") - 1.0) < EVENT_PEAK_ATOL
+    if method == "auto":
+        explicit = loop.run([1.0, 0.0], [0.0], None, 100, 0.01, rtol=1e-8, atol=1e-12, method="tsit5")
+        assert r.stats.rhs_evaluations < 0.1 * explicit.stats.rhs_evaluations

@@ -58,10 +58,9 @@ AUTO_ACCEPT = """\
       memcpy(fe, K[{S} - 1], sizeof(fe));
       ad_ros_pieces(K, rk1, rk2);
       if (c->ros_auto) {
-        double hr = hnew * ad_rho(c, J, y);
-        if (hr < AD_AUTO_BACK * {lim}) {
+        if (ad_nonstiff(c, J, y, hnew, AD_AUTO_BACK * {lim})) {
           if (++c->soft_run >= AD_AUTO_TO_EXPLICIT) {
-            c->ros = 0;
+            c->ros = c->pv_ok = 0;
             c->nswitch++;
             c->soft_run = c->stiff_run = 0;
           }
