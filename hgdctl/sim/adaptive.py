@@ -14,7 +14,8 @@ the engine's result into a `SimResult`:
   at every sample (the held input jumps).
 
 Everything numeric (gains, uncertainty, friction, backlash, tolerances) is a runtime argument:
-one compiled library per loop structure, every pair (`tableaus`) in it.
+one compiled library per loop structure, every pair (`tableaus`) in it, and for a continuous loop the stiff
+methods ``auto`` and ``rosenbrock23`` (`hgdctl.sim.tableaus.STIFF_METHODS`; a sampled-data loop is explicit only).
 """
 
 from __future__ import annotations

@@ -20,6 +20,16 @@ depend on the log period. Sizes are read from the CasADi Functions. A run that s
 `StepStats.stiff_steps` counts the steps limited by stability rather than accuracy (Hairer's
 estimate of h |lambda| from the last two stages, against the method's real-axis limit).
 
+Continuous loops also have two stiff methods (`STIFF_METHODS`, templates/rk_rosenbrock.c.in): ``rosenbrock23``,
+the L-stable linearly implicit Rosenbrock 2(3) of Shampine & Reichelt (MATLAB's ode23s) on the rhs's exact
+Jacobian (``ca.jacobian``, generated as C beside the rhs; with event location the mode-locked rhs's at the held
+modes) with a dense LU of W = I - h d J in C, and ``auto``: tsit5 that switches to rosenbrock23 after
+``AD_AUTO_TO_ROS`` consecutive accepted steps flagged stiff, and back after ``AD_AUTO_TO_EXPLICIT`` Rosenbrock steps
+whose next step h satisfies h rho(J) < the stiffness threshold (rho bounded from above by Gelfand's formula). Both
+run one segment (the explicit pair's, the Rosenbrock step beside its stages, its continuous extension written into
+the pair's dense-output rows), so log, true peaks, events, statuses and max_steps behave alike. `StepStats` counts
+the Rosenbrock steps, Jacobians, LU decompositions and switches. Sampled-data loops are explicit only.
+
 The rhs is autonomous in w (no time input): a time-varying term needs t as a state (t' = 1).
 """
 

@@ -2,7 +2,10 @@
 
 The coefficients are written as round-trip double literals, the stages unrolled with zero
 coefficients left out; every method of `tableaus.TABLEAUS` goes into one translation unit
-with the model's CasADi-generated functions, so switching method never recompiles.
+with the model's CasADi-generated functions, so switching method never recompiles. A continuous loop's unit also
+has the stiff methods ``auto`` and ``rosenbrock23`` (`render_stiff`): one more rendering of the explicit segment
+template for tsit5 with the Rosenbrock23 step beside its stages; the explicit methods' C is unchanged by it (the
+same text as without them, so their results are bit-identical).
 """
 
 from __future__ import annotations
@@ -35,56 +38,13 @@ def _combination(coeffs: np.ndarray, var: str = "K[{i}][n]") -> str:
     return " + ".join(terms) if terms else "0.0"
 
 
-#: The explicit pair's stiffness test, rendered into every explicit segment (templates/rk_method.c.in).
-STIFF_TEST = """\
-    { /* stiffness estimate h |lambda| ~ h |f(y1) - f(ys)| / |y1 - ys| (Hairer's DOPRI5 test) */
-      double num = 0.0, den = 0.0;
-      for (int n = 0; n < NW; ++n) {
-        double a = K[{S} - 1][n] - K[{S} - 2][n], b = y1[n] - ys[n];
-        num += a * a;
-        den += b * b;
-      }
-      if (den > 0.0 && h * h * num > {lim} * {lim} * den) c->nstiff++;
-    }"""
-
 #: Method "auto": the explicit pair of its non-stiff steps (its segment is rendered with the Rosenbrock step in).
 AUTO_EXPLICIT = "tsit5"
 
-#: The combined segment's accepted step: the Rosenbrock piece into the stage rows and the switch back, or the
-#: explicit pair's stiffness test and the switch to Rosenbrock23.
-AUTO_ACCEPT = """\
-    if (was_ros) { /* a Rosenbrock step: its dense output into the stage rows; back to the explicit pair? */
-      c->nros++;
-      memcpy(fe, K[{S} - 1], sizeof(fe));
-      ad_ros_pieces(K, rk1, rk2);
-      if (c->ros_auto) {
-        if (ad_nonstiff(c, J, y, hnew, AD_AUTO_BACK * {lim})) {
-          if (++c->soft_run >= AD_AUTO_TO_EXPLICIT) {
-            c->ros = c->pv_ok = 0;
-            c->nswitch++;
-            c->soft_run = c->stiff_run = 0;
-          }
-        } else
-          c->soft_run = 0;
-      }
-      jac_ok = 0;
-    } else {
-      double num = 0.0, den = 0.0;
-      for (int n = 0; n < NW; ++n) {
-        double a = K[{S} - 1][n] - K[{S} - 2][n], b = y1[n] - ys[n];
-        num += a * a;
-        den += b * b;
-      }
-      if (den > 0.0 && h * h * num > {lim} * {lim} * den) {
-        c->nstiff++;
-        if (c->ros_auto && ++c->stiff_run >= AD_AUTO_TO_ROS) {
-          c->ros = 1;
-          c->nswitch++;
-          c->soft_run = c->stiff_run = 0;
-        }
-      } else
-        c->stiff_run = 0;
-    }"""
+
+def _snippet(name: str, **fields: object) -> str:
+    """A template piece rendered, without its final newline (it is placed inside another template's line)."""
+    return Template((TEMPLATES / name).read_text()).substitute(fields).rstrip("\n")
 
 
 def _method_fields(tab: Tableau) -> dict[str, str | int]:
@@ -120,7 +80,7 @@ def _method_fields(tab: Tableau) -> dict[str, str | int]:
         expo1=_lit(1.0 / k - 0.75 * beta),
         beta=_lit(beta),
         hinit_order=k,
-        stiffness=STIFF_TEST.replace("{S}", str(s)).replace("{lim}", lim),
+        stiffness=_snippet("rk_stiffness.c.in", S=s, lim=lim),
         locals="",
         fend=f"K[{s} - 1]",
         fsal=f"prev.K[{s} - 1]",
@@ -167,19 +127,12 @@ def render_stiff(tab: Tableau) -> str:
     f |= dict(
         M="auto",
         title=f"{tab.title} switching to Rosenbrock23 when stiff",
-        stages=(
-            "    was_ros = c->ros;\n"
-            f"    double ex1 = was_ros ? AD_ROS_EXPO : {f['expo1']}, bet = was_ros ? 0.0 : {f['beta']};\n"
-            "    if (was_ros) {\n"
-            "      if (ad_ros_step(c, y, q, h, K[0], J, &jac_ok, rk1, rk2, y1, K[" + str(s) + " - 1], er))\n"
-            "        for (int n = 0; n < NW; ++n) er[n] = y1[n] = NAN; /* W singular: rejected, h shrinks */\n"
-            "    } else {\n" + explicit + "\n    }"
-        ),
+        stages=_snippet("rk_auto_stages.c.in", S=s, expo1=f["expo1"], beta=f["beta"], explicit=explicit),
         error_terms=f"was_ros ? er[n] : ({f['error_terms']})",
         expo1="ex1",
         beta="bet",
         hinit_order="(c->ros ? 3 : " + str(f["hinit_order"]) + ")",
-        stiffness=AUTO_ACCEPT.replace("{S}", str(s)).replace("{lim}", lim),
+        stiffness=_snippet("rk_auto_accept.c.in", S=s, lim=lim),
         locals="\n  double rk1[NW], rk2[NW], er[NW], fe[NW], J[NW * NW]; /* the Rosenbrock step's */\n"
         "  int jac_ok = 0, was_ros = 0;",
         fend="(was_ros ? fe : K[" + str(s) + " - 1])",
