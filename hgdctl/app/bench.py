@@ -294,24 +294,26 @@ def bench_stiff(args: argparse.Namespace) -> int:
     )
     print(
         f"{'method':<13} {'steps':>8} {'rejected':>9} {'Rosenbrock':>10} {'switches':>8} {'rhs evals':>10} "
-        f"{'Jacobians':>9} {'CPU ms':>8}  worst metric vs reference"
+        f"{'Jacobians':>9} {'CPU ms':>8}  worst metric vs reference / vs tsit5"
     )
-    rows = {}
+
+    def worst(a: Any, b: Any) -> str:
+        d, key = max((_metric_error(a, b, (k,)), k) for k in keys)
+        return f"{d:.1e} ({key})" if d > 0 else "0"
+
+    rows, first = {}, None
     for method in STIFF_BENCH_METHODS:
         r = cl.run(tableau=method)
         st = r.stats
         assert st is not None
         t = _best(lambda method=method: cl.run(tableau=method), args.repeat, CPU)
-        mr, mref = metrics(r), metrics(ref)
-        worst, key = 0.0, "-"
-        for k in keys:
-            d = _metric_error(mr, mref, (k,))
-            if d > worst:
-                worst, key = d, k
+        mr = metrics(r)
+        first = first or mr
         rows[method] = (st, t)
         print(
             f"{method:<13} {st.accepted:>8} {st.rejected:>9} {st.rosenbrock_steps:>10} {st.switches:>8} "
-            f"{st.rhs_evaluations:>10} {st.jacobian_evaluations:>9} {t * 1e3:>8.1f}  {worst:.1e} ({key}; {r.status})"
+            f"{st.rhs_evaluations:>10} {st.jacobian_evaluations:>9} {t * 1e3:>8.1f}  {worst(mr, metrics(ref))} / "
+            f"{worst(mr, first)}{'' if r.status == 'ok' else f' ({r.status})'}"
         )
     (a, ta), (b, tb) = rows["tsit5"], rows["auto"]
     print(
