@@ -482,6 +482,7 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
     base = handwritten_parameters(cl)
     friction = float(np.ravel(cl.plant.params.value("friction_scale"))[0])
     rejected: list[float] = []
+    same: dict[int, tuple[float, float]] = {}  # index -> (accepted steps, int e^2 dt) of the hand-written run
 
     def hand(s: Sample) -> None:
         prm = base.copy()
@@ -498,8 +499,9 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
                 out.ctypes.data_as(_DBL),
             )
         else:
-            _, st = hand_adaptive(hw, w0, prm, args.horizon, sim, events=True)
+            end, st = hand_adaptive(hw, w0, prm, args.horizon, sim, events=True)
             rejected.append(st[1] / (st[0] + st[1]))
+            same[s.index] = (float(st[0]), float(end[6]))
 
     hand(samples[0])
     t = time.perf_counter()
@@ -532,6 +534,15 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
         f"SQLite; rejected steps: median {np.median(frac):.1%}, max {np.max(frac):.1%})"
     )
     print(f"throughput ratio           : {rate_ours / rate_hand:7.1%}  (target >= 75 %)")
+    pairs = [(same[int(r["index"])], r) for r in local_rows if int(r["index"]) in same and r["status"] == "ok"]
+    if pairs:
+        steps = max(abs(h[0] - r["accepted"]) for h, r in pairs)
+        ie = [abs(h[1] - r["int_e2"]) / abs(r["int_e2"]) for h, r in pairs]
+        print(
+            f"the same algorithm, per draw ({len(pairs)} runs): accepted steps within {steps:.0f} of hgdctl's "
+            f"(of {min(r['accepted'] for _, r in pairs)}-{max(r['accepted'] for _, r in pairs)}), int e^2 dt "
+            f"within {min(ie):.1e}-{max(ie):.1e}"
+        )
     print(f"exports (csv, json, md, png) once per campaign: {t_export:.2f} s")
     if args.no_dask:
         return 0
