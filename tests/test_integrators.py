@@ -279,7 +279,9 @@ def test_bad_method_and_sizes_raise_one_line_errors() -> None:
     w, p = ca.SX.sym("w", 2), ca.SX.sym("p")
     rhs = ca.Function("f", [w, p], [w])
     with pytest.raises(
-        IntegratorError, match=r"^method: unknown 'rk99'; use one of auto, bs3, dopri5, rosenbrock23, tsit5$"
+        IntegratorError,
+        match=r"^method: unknown 'rk99'; use one of auto, auto_rodas4, auto_rosenbrock23, bs3, dopri5, rodas4, "
+        r"rosenbrock23, tsit5$",
     ):
         AdaptiveLoop(rhs, method="rk99")
     with pytest.raises(IntegratorError, match=r"^rhs: must take 2 inputs"):

@@ -55,7 +55,7 @@ def _worst(a, b) -> dict[str, float]:  # noqa: ANN001 - two Metrics
     return out
 
 
-@pytest.mark.parametrize("method", ["auto", "rosenbrock23"])
+@pytest.mark.parametrize("method", ["auto", "auto_rosenbrock23", "rosenbrock23"])
 def test_stiff_linear_system_matches_expm(method: str) -> None:
     loop, m = _stiff_linear()
     w0 = np.array([1.0, 1.0])
@@ -66,7 +66,7 @@ def test_stiff_linear_system_matches_expm(method: str) -> None:
     st = r.stats
     assert st.rosenbrock_steps > 0 and st.jacobian_evaluations >= st.rosenbrock_steps > 0
     assert st.lu_decompositions >= st.rosenbrock_steps  # one per attempt, rejected ones too
-    if method == "auto":
+    if method.startswith("auto"):
         assert st.switches >= 1 and st.explicit_steps > 0  # tsit5 through the fast transient, then Rosenbrock23
         ref = loop.run(w0, [0.0], None, 20, 0.1, rtol=1e-8, atol=1e-12, method="tsit5")
         assert ref.stats.rosenbrock_steps == ref.stats.jacobian_evaluations == ref.stats.switches == 0
@@ -108,10 +108,11 @@ def stiff_qismc():
     return closed_loop(load_design(PAPER, STIFF_QISMC))
 
 
-def test_auto_on_settling_qismc_matches_tsit5_with_far_fewer_evaluations(stiff_qismc) -> None:  # noqa: ANN001
+@pytest.mark.parametrize("method", ["auto", "auto_rosenbrock23"])
+def test_auto_on_settling_qismc_matches_tsit5_with_far_fewer_evaluations(stiff_qismc, method: str) -> None:  # noqa: ANN001
     cl = stiff_qismc
-    explicit, auto = cl.run(tableau="tsit5"), cl.run(tableau="auto")
-    assert explicit.status == auto.status == "ok" and auto.tableau == "auto"
+    explicit, auto = cl.run(tableau="tsit5"), cl.run(tableau=method)
+    assert explicit.status == auto.status == "ok" and auto.tableau == method
     a, e = auto.stats, explicit.stats
     assert a is not None and e is not None
     assert a.rosenbrock_steps > 0 and a.switches >= 1 and a.events > 0
@@ -120,9 +121,10 @@ def test_auto_on_settling_qismc_matches_tsit5_with_far_fewer_evaluations(stiff_q
     for k, d in _worst(metrics(auto), metrics(explicit)).items():
         assert d < (PEAK_RTOL if k.startswith("max_") else METRIC_RTOL), (k, d)
     # Against the tight explicit answer: auto at rtol 1e-9 (its error is then the explicit part's).
-    ref, tight = cl.run(tableau="tsit5", rtol=1e-11, atol=1e-13), cl.run(tableau="auto", rtol=1e-9)
+    ref, tight = cl.run(tableau="tsit5", rtol=1e-11, atol=1e-13), cl.run(tableau=method, rtol=1e-9)
     for k, d in _worst(metrics(tight), metrics(ref)).items():
         assert d < (PEAK_RTOL if k.startswith("max_") else METRIC_RTOL), (k, d)
+    assert a.chattering == 0  # event location on throughout (Rodas4: back to tsit5 at every event)
     assert "Rosenbrock steps" in auto.integration and "Rosenbrock" not in explicit.integration
 
 
@@ -169,9 +171,16 @@ def test_bench_stiff_prints_both_methods(capsys: pytest.CaptureFixture) -> None:
 
     assert main(["bench", "stiff", "--horizon", "0.005", "--repeat", "1"]) == 0
     out = capsys.readouterr().out
-    rows = {line.split()[0]: line.split() for line in out.splitlines() if line.split()[:1] in (["tsit5"], ["auto"])}
-    assert set(rows) == {"tsit5", "auto"} and "auto / tsit5: steps" in out
-    assert rows["tsit5"][3] == rows["tsit5"][6] == "0"  # no Rosenbrock step, no Jacobian
+    blocks = out.split("paper-qismc, ")[1:]
+    assert len(blocks) == 2 and blocks[0].startswith("backlash none") and blocks[1].startswith("backlash width 2e-4")
+    both = {"tsit5", "auto_rosenbrock23", "auto_rodas4"}
+    for block, methods in zip(blocks, (both | {"rosenbrock23", "rodas4"}, both), strict=True):
+        rows = {
+            line.split()[0]: line.split() for line in block.splitlines() if line.split()[:1] in [[m] for m in methods]
+        }
+        assert set(rows) == methods and "auto = auto_rodas4" in block
+        assert "auto_rosenbrock23 / tsit5: steps" in block and "auto_rodas4 / tsit5: steps" in block
+        assert rows["tsit5"][3] == rows["tsit5"][6] == "0"  # no Rosenbrock step, no Jacobian
 
 
 #: A stiff relaxation to sign(t - 0.5) (rate 1e4 1/s) at rtol 1e-8 vs its closed form, with event location: the
@@ -181,7 +190,7 @@ EVENT_ATOL = 1e-9
 EVENT_PEAK_ATOL = 1e-7
 
 
-@pytest.mark.parametrize("method", ["auto", "rosenbrock23"])
+@pytest.mark.parametrize("method", ["auto", "auto_rosenbrock23", "rosenbrock23", "rodas4"])
 def test_stiff_relaxation_with_a_switch_located_as_an_event(method: str) -> None:
     """x' = -lam (x - sign(t - 0.5)), t' = 1: the Jacobian is the mode-locked rhs's, the jump an event."""
     lam = 1e4
@@ -197,6 +206,124 @@ def test_stiff_relaxation_with_a_switch_located_as_an_event(method: str) -> None
     assert r.ok and r.stats.events >= 1 and r.stats.rosenbrock_steps > 0
     assert np.max(np.abs(r.states[:, 0] - exact(r.time))) < EVENT_ATOL
     assert abs(r.peaks.min("x") + 1.0) < EVENT_PEAK_ATOL and abs(r.peaks.max("x") - 1.0) < EVENT_PEAK_ATOL
-    if method == "auto":
+    if method.startswith("auto"):
         explicit = loop.run([1.0, 0.0], [0.0], None, 100, 0.01, rtol=1e-8, atol=1e-12, method="tsit5")
         assert r.stats.rhs_evaluations < 0.1 * explicit.stats.rhs_evaluations
+
+
+# -- Rodas4 (Hairer & Wanner's RODAS: order 4(3), stiffly accurate, L-stable, dense output order 3) ---------------
+#: The order conditions of Table IV.7.1 (exact Jacobian) hold to this (the coefficients are 16-digit decimals).
+RODAS_CONDITION_ATOL = 1e-13
+#: Fitted orders of rodas4 within this of the theory (measured 4.00 global; dense output local error 4.5 .. 5.0).
+RODAS_ORDER_TOL = 0.3
+#: The small-backlash Monte Carlo draw: auto_rodas4 against tsit5, relative, per metric (measured below 1e-5).
+SMALL_BACKLASH = ["plant.backlash_width=2e-4"]
+
+
+def _rodas_conditions(b: np.ndarray, alpha: np.ndarray, gam: np.ndarray, g: float) -> np.ndarray:
+    """The residuals of Hairer & Wanner's conditions (Table IV.7.1) of orders 1 .. 4 for weights b."""
+    beta = alpha + gam - np.diag(np.diag(gam))  # beta_ij = alpha_ij + gamma_ij, j < i
+    a, bp = alpha.sum(axis=1), beta.sum(axis=1)
+    return np.array(
+        [
+            b.sum() - 1.0,
+            b @ bp - (0.5 - g),
+            b @ a**2 - 1 / 3,
+            b @ beta @ bp - (1 / 6 - g + g * g),
+            b @ a**3 - 0.25,
+            b @ (a * (alpha @ bp)) - (1 / 8 - g / 3),
+            b @ beta @ a**2 - (1 / 12 - g / 3),
+            b @ beta @ beta @ bp - (1 / 24 - g / 2 + 1.5 * g * g - g**3),
+        ]
+    )
+
+
+def test_rodas4_coefficients_satisfy_the_order_conditions() -> None:
+    from hgdctl.sim.tableaus import ROSENBROCK_TABLEAUS
+
+    tab = ROSENBROCK_TABLEAUS["rodas4"]
+    alpha, gam, b, b_hat = tab.classical()
+    assert np.allclose(np.diag(gam), tab.gamma, rtol=0.0, atol=1e-14)
+    assert np.max(np.abs(_rodas_conditions(b, alpha, gam, tab.gamma))) < RODAS_CONDITION_ATOL  # order 4
+    emb = _rodas_conditions(b_hat, alpha, gam, tab.gamma)
+    assert np.max(np.abs(emb[:4])) < RODAS_CONDITION_ATOL and np.max(np.abs(emb[4:])) > 1e-3  # order 3, not 4
+    # stiffly accurate and L-stable: R(z) = 1 + z b (I - z beta)^-1 1 -> 0 as z -> -inf, |R| < 1 on the real axis
+    big = alpha + gam
+
+    def stab(z: float) -> float:
+        return float(1.0 + z * b @ np.linalg.solve(np.eye(tab.stages) - z * big, np.ones(tab.stages)))
+
+    assert abs(stab(-1e12)) < 1e-10 and all(0.0 < stab(z) < 1.0 for z in -np.logspace(-2, 8, 41))
+
+
+def test_rodas4_order_four_and_dense_output_at_fixed_steps() -> None:
+    """Euler's rigid body: global error ~ h^4; the dense output's one-step error ~ h^(3 + 1) at least."""
+    w, p = ca.SX.sym("w", 3), ca.SX.sym("p")
+    rhs = ca.Function("rigid", [w, p], [ca.vertcat(w[1] * w[2], -w[0] * w[2], -p * w[0] * w[1])])
+    loop = AdaptiveLoop(rhs, None, method="rodas4")
+
+    def exact(t: float) -> np.ndarray:
+        return np.array(scipy.special.ellipj(t, 0.51)[:3])
+
+    horizon, steps = 4.0, np.array([40, 80, 160])
+    err = []
+    for n in steps:
+        r = loop.run([0.0, 1.0, 1.0], [0.51], None, 1, horizon, fixed_step=horizon / n)
+        assert r.ok and r.stats.accepted == r.stats.rosenbrock_steps == n and r.stats.explicit_steps == 0
+        err.append(np.max(np.abs(r.states[-1] - exact(horizon))))
+    assert abs(np.polyfit(np.log(horizon / steps), np.log(err), 1)[0] - 4.0) < RODAS_ORDER_TOL
+    t0, hs = 0.7, np.array([0.4, 0.2, 0.1, 0.05])  # a generic start (not the symmetric t = 0)
+    for th in (1 / 3, 0.8):
+        dense = []
+        for h in hs:
+            r = loop.run(exact(t0), [0.51], None, 1, th * h, fixed_step=h)
+            assert r.stats.accepted == 1
+            dense.append(np.max(np.abs(r.states[1] - exact(t0 + th * h))))
+        assert np.polyfit(np.log(hs), np.log(dense), 1)[0] > 4.0 - RODAS_ORDER_TOL
+
+
+@pytest.mark.parametrize("method", ["auto_rodas4", "rodas4"])
+def test_rodas4_stiff_linear_system_matches_expm(method: str) -> None:
+    loop, m = _stiff_linear()
+    w0 = np.array([1.0, 1.0])
+    r = loop.run(w0, [0.0], None, 20, 0.1, rtol=1e-8, atol=1e-12, method=method)
+    assert r.ok and r.method == method
+    exact = np.array([scipy.linalg.expm(m * t) @ w0 for t in r.time])
+    assert np.max(np.abs(r.states - exact)) < STIFF_EXPM_ATOL
+    st = r.stats
+    assert st.rosenbrock_steps > 0 and st.lu_decompositions >= st.rosenbrock_steps
+    ros23 = loop.run(w0, [0.0], None, 20, 0.1, rtol=1e-8, atol=1e-12, method="rosenbrock23")
+    assert st.rosenbrock_steps < ros23.stats.rosenbrock_steps  # order 4 against order 2 at rtol 1e-8
+    if method == "auto_rodas4":
+        assert st.switches >= 1 and st.explicit_steps > 0
+
+
+def test_auto_is_auto_rodas4() -> None:
+    loop, _ = _stiff_linear()
+    a, b = (loop.run([1.0, 1.0], [0.0], None, 5, 0.1, method=m) for m in ("auto", "auto_rodas4"))
+    assert np.array_equal(a.states, b.states) and a.stats == b.stats
+
+
+def test_auto_rodas4_on_the_small_backlash_draw_matches_tsit5_with_fewer_evaluations() -> None:
+    cl = closed_loop(load_design(PAPER, SMALL_BACKLASH))
+    explicit, r4, r23 = (cl.run(tableau=m) for m in ("tsit5", "auto", "auto_rosenbrock23"))
+    assert explicit.status == r4.status == "ok"
+    assert r4.stats is not None and r23.stats is not None and explicit.stats is not None
+    assert r4.stats.rosenbrock_steps > 0 and r4.stats.chattering == 0
+    # tsit5 and auto_rosenbrock23 as before Rodas4 (the draw the README's stiffness paragraph names)
+    assert repr(explicit.int_e2) == "5.350797428062208e-06" and repr(r23.int_e2) == "5.350796914423774e-06"
+    assert (explicit.stats.accepted, explicit.stats.rhs_evaluations) == (86444, 534780)
+    assert (r23.stats.accepted, r23.stats.rhs_evaluations, r23.stats.switches) == (73323, 358112, 286)
+    assert r4.stats.rhs_evaluations < r23.stats.rhs_evaluations < explicit.stats.rhs_evaluations
+    for k, d in _worst(metrics(r4), metrics(explicit)).items():
+        assert d < (PEAK_RTOL if k.startswith("max_") else METRIC_RTOL), (k, d)
+
+
+def test_rosenbrock23_and_its_auto_bit_identical_beside_rodas4(stiff_qismc) -> None:  # noqa: ANN001
+    """Pinned before Rodas4 was compiled beside them (paper QISMC without the dead zone, 0.05 s; auto_rosenbrock23
+    is what ``auto`` was then)."""
+    a, r = stiff_qismc.run(tableau="auto_rosenbrock23"), stiff_qismc.run(tableau="rosenbrock23")
+    assert a.stats is not None and r.stats is not None
+    assert repr(a.int_e2) == "4.648755390548104e-06" and repr(r.int_e2) == "4.643525273051968e-06"
+    assert (a.stats.accepted, a.stats.rejected, a.stats.rhs_evaluations, a.stats.switches) == (44896, 923, 194993, 84)
+    assert (r.stats.accepted, r.stats.rejected, r.stats.rhs_evaluations) == (68876, 1146, 141776)

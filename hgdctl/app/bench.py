@@ -321,30 +321,50 @@ def bench_events(args: argparse.Namespace) -> int:
     return 0
 
 
-#: ``bench stiff``: the methods compared, and the tight reference they are measured against.
-STIFF_BENCH_METHODS = ("tsit5", "auto", "rosenbrock23")
+#: ``bench stiff``: the scenarios (design overrides besides the horizon) and the methods compared in each, and the
+#: tight reference they are measured against. The second is a Monte Carlo-like draw with a small backlash.
+STIFF_BENCH_SCENARIOS = (
+    (
+        "backlash none",
+        ('plant.backlash="none"',),
+        ("tsit5", "auto_rosenbrock23", "auto_rodas4", "rosenbrock23", "rodas4"),
+    ),
+    ("backlash width 2e-4", ("plant.backlash_width=2e-4",), ("tsit5", "auto_rosenbrock23", "auto_rodas4")),
+)
+STIFF_BENCH_METHODS = STIFF_BENCH_SCENARIOS[0][2]
 STIFF_REFERENCE = (1e-11, 1e-13)
 
 
 def bench_stiff(args: argparse.Namespace) -> int:
-    """Handle ``hgdctl bench stiff``: tsit5 against auto (and rosenbrock23) on the paper's QISMC without the dead
-    zone, where the settling loop's stiff mode limits the explicit steps (CPU time, best of ``--repeat``)."""
+    """Handle ``hgdctl bench stiff``: tsit5 against auto_rosenbrock23 (tsit5 switching to Rosenbrock23), auto_rodas4
+    (to Rodas4: ``auto``) and the Rosenbrock methods alone on the paper's QISMC without the dead zone, where the
+    settling loop's stiff mode limits the explicit steps, and on a draw with a small backlash (CPU time, best of
+    ``--repeat``)."""
+    for title, over, methods in STIFF_BENCH_SCENARIOS:
+        _bench_stiff_scenario(args, title, over, methods)
+    return 0
+
+
+def _bench_stiff_scenario(
+    args: argparse.Namespace, title: str, over: tuple[str, ...], methods: tuple[str, ...]
+) -> None:
     from hgdctl.config.build import closed_loop
     from hgdctl.config.design import load_design
     from hgdctl.sim.metrics import KEYS, metrics
+    from hgdctl.sim.tableaus import AUTO_PARTNER
 
-    over = ['plant.backlash="none"', f"simulation.horizon={args.horizon!r}"]
-    cl = closed_loop(load_design("designs/paper-qismc.toml", over))
+    cl = closed_loop(load_design("designs/paper-qismc.toml", [*over, f"simulation.horizon={args.horizon!r}"]))
     sim = cl.simulation
     rtol, atol = STIFF_REFERENCE
     ref = cl.run(tableau="tsit5", rtol=rtol, atol=atol)
     keys = tuple(k for k in KEYS if isinstance(getattr(metrics(ref), k), float))
     print(
-        f"paper-qismc, backlash none, {args.horizon:g} s, rtol {sim.rtol:g}, atol {sim.atol:g}, event location on; "
-        f"reference tsit5 at rtol {rtol:g}, atol {atol:g} ({ref.stats.accepted if ref.stats else 0} steps)"
+        f"paper-qismc, {title}, {args.horizon:g} s, rtol {sim.rtol:g}, atol {sim.atol:g}, event location on; "
+        f"reference tsit5 at rtol {rtol:g}, atol {atol:g} ({ref.stats.accepted if ref.stats else 0} steps); "
+        f"auto = auto_{AUTO_PARTNER}"
     )
     print(
-        f"{'method':<13} {'steps':>8} {'rejected':>9} {'Rosenbrock':>10} {'switches':>8} {'rhs evals':>10} "
+        f"{'method':<17} {'steps':>8} {'rejected':>9} {'Rosenbrock':>10} {'switches':>8} {'rhs evals':>10} "
         f"{'Jacobians':>9} {'CPU ms':>8}  worst metric vs reference / vs tsit5"
     )
 
@@ -353,7 +373,7 @@ def bench_stiff(args: argparse.Namespace) -> int:
         return f"{d:.1e} ({key})" if d > 0 else "0"
 
     rows, first = {}, None
-    for method in STIFF_BENCH_METHODS:
+    for method in methods:
         r = cl.run(tableau=method)
         st = r.stats
         assert st is not None
@@ -361,17 +381,23 @@ def bench_stiff(args: argparse.Namespace) -> int:
         mr = metrics(r)
         first = first or mr
         rows[method] = (st, t)
+        notes = [] if r.status == "ok" else [r.status]
+        if st.chattering:
+            notes.append("chattering: events off")
+        note = f" ({', '.join(notes)})" if notes else ""
         print(
-            f"{method:<13} {st.accepted:>8} {st.rejected:>9} {st.rosenbrock_steps:>10} {st.switches:>8} "
+            f"{method:<17} {st.accepted:>8} {st.rejected:>9} {st.rosenbrock_steps:>10} {st.switches:>8} "
             f"{st.rhs_evaluations:>10} {st.jacobian_evaluations:>9} {t * 1e3:>8.1f}  {worst(mr, metrics(ref))} / "
-            f"{worst(mr, first)}{'' if r.status == 'ok' else f' ({r.status})'}"
+            f"{worst(mr, first)}{note}"
         )
-    (a, ta), (b, tb) = rows["tsit5"], rows["auto"]
-    print(
-        f"auto / tsit5: steps {b.accepted / a.accepted:.2f}, rhs evaluations "
-        f"{b.rhs_evaluations / a.rhs_evaluations:.2f}, CPU time {tb / ta:.2f} (best of {args.repeat})"
-    )
-    return 0
+    a, ta = rows["tsit5"]
+    for m in methods[1:]:
+        if m.startswith("auto"):
+            b, tb = rows[m]
+            print(
+                f"{m} / tsit5: steps {b.accepted / a.accepted:.2f}, rhs evaluations "
+                f"{b.rhs_evaluations / a.rhs_evaluations:.2f}, CPU time {tb / ta:.2f} (best of {args.repeat})"
+            )
 
 
 def bench_export(args: argparse.Namespace) -> int:

@@ -195,12 +195,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     b = bsub.add_parser(
         "stiff",
-        help="tsit5 against auto (tsit5 switching to Rosenbrock23) on the settling QISMC loop without the dead zone",
+        help="tsit5 against auto / auto_rodas4 (tsit5 switching to Rosenbrock23 / Rodas4) on settling QISMC loops",
         description=(
             "Run the paper's QISMC with backlash none, where the settling loop's stiff mode limits the explicit steps, "
             "with tsit5, auto (tsit5 switching to Rosenbrock23 on the CasADi Jacobian while the stiffness test flags "
-            "its steps) and rosenbrock23 alone at the design's tolerances; print steps, rejections, rhs evaluations, "
-            "Jacobians, CPU time and the worst metric difference against tsit5 at rtol 1e-11."
+            "its steps), auto_rodas4 (the same with Rodas4), rosenbrock23 and rodas4 alone, then a draw with a small "
+            "backlash (width 2e-4 rad) with tsit5, auto and auto_rodas4, at the design's tolerances; print steps, "
+            "rejections, rhs evaluations, Jacobians, CPU time and the worst metric difference against tsit5 at "
+            "rtol 1e-11."
         ),
     )
     b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")

@@ -15,7 +15,8 @@ the engine's result into a `SimResult`:
 
 Everything numeric (gains, uncertainty, friction, backlash, tolerances) is a runtime argument:
 one compiled library per loop structure, every pair (`tableaus`) in it, and for a continuous loop the stiff
-methods ``auto`` and ``rosenbrock23`` (`hgdctl.sim.tableaus.STIFF_METHODS`; a sampled-data loop is explicit only).
+methods ``auto``, ``auto_rodas4``, ``auto_rosenbrock23``, ``rodas4`` and ``rosenbrock23``
+(`hgdctl.sim.tableaus.STIFF_METHODS`; a sampled-data loop is explicit only).
 """
 
 from __future__ import annotations

@@ -20,13 +20,16 @@ depend on the log period. Sizes are read from the CasADi Functions. A run that s
 `StepStats.stiff_steps` counts the steps limited by stability rather than accuracy (Hairer's
 estimate of h |lambda| from the last two stages, against the method's real-axis limit).
 
-Continuous loops also have two stiff methods (`STIFF_METHODS`, templates/rk_rosenbrock.c.in): ``rosenbrock23``,
-the L-stable linearly implicit Rosenbrock 2(3) of Shampine & Reichelt (MATLAB's ode23s) on the rhs's exact
-Jacobian (``ca.jacobian``, generated as C beside the rhs; with event location the mode-locked rhs's at the held
-modes) with a dense LU of W = I - h d J in C, and ``auto``: tsit5 that switches to rosenbrock23 after
+Continuous loops also have stiff methods (`STIFF_METHODS`, templates/rk_rosenbrock.c.in, rk_rodas4.c.in):
+``rosenbrock23``, the L-stable linearly implicit Rosenbrock 2(3) of Shampine & Reichelt (MATLAB's ode23s) on the rhs's
+exact Jacobian (``ca.jacobian``, generated as C beside the rhs; with event location the mode-locked rhs's at the held
+modes) with a dense LU of W = I - h d J in C; ``rodas4``, Hairer & Wanner's L-stable, stiffly accurate Rosenbrock
+4(3) with its order-3 dense output on the same Jacobian (`tableaus.ROSENBROCK_TABLEAUS`); ``auto_rosenbrock23`` and
+``auto_rodas4``: tsit5 that switches to that method after
 ``AD_AUTO_TO_ROS`` consecutive accepted steps flagged stiff, and back after ``AD_AUTO_TO_EXPLICIT`` Rosenbrock steps
-whose next step h satisfies h rho(J) < the stiffness threshold (rho bounded from above by Gelfand's formula). Both
-run one segment (the explicit pair's, the Rosenbrock step beside its stages, its continuous extension written into
+whose next step h satisfies h rho(J) < the stiffness threshold (rho bounded from above by Gelfand's formula;
+``auto_rodas4`` also at every switching event in a Rodas4 step); ``auto`` is ``auto_rodas4``. Each pair of them
+runs one segment (the explicit pair's, the Rosenbrock step beside its stages, its continuous extension written into
 the pair's dense-output rows), so log, true peaks, events, statuses and max_steps behave alike. `StepStats` counts
 the Rosenbrock steps, Jacobians, LU decompositions and switches. Sampled-data loops are explicit only.
 
@@ -254,7 +257,7 @@ class _Engine:
 
     @property
     def method(self) -> str:
-        """Method name: a tableau's, or ``auto`` / ``rosenbrock23`` (continuous loops)."""
+        """Method name: a tableau's, or one of `STIFF_METHODS` (continuous loops)."""
         return self._method
 
     def _functions(self) -> tuple[list[ca.Function], Mapping[str, int | str], str, str]:  # pragma: no cover
@@ -286,8 +289,9 @@ class AdaptiveLoop(_Engine):
         order, named after the Function's outputs). None: no outputs.
     method : str
         ``tsit5`` (default), ``dopri5`` or ``bs3`` (see `hgdctl.sim.tableaus`), or a stiff method
-        (`STIFF_METHODS`): ``rosenbrock23`` (on the rhs's CasADi Jacobian) or ``auto`` (tsit5 switching to
-        rosenbrock23 where its steps are stability-limited, and back).
+        (`STIFF_METHODS`): ``rosenbrock23`` or ``rodas4`` (on the rhs's CasADi Jacobian), ``auto_rosenbrock23`` /
+        ``auto_rodas4`` (tsit5 switching to that method where its steps are stability-limited, and back) or ``auto``
+        (``auto_rodas4``).
     peak_points : int
         Interior dense-output points per accepted step for the true peaks (default
         `PEAK_POINTS`, at theta = i / (peak_points + 1)); the step ends always count.

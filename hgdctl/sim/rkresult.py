@@ -75,11 +75,11 @@ class StepStats:
     """1 when a mode switched back and forth (AD_CHATTER events <= 2 steps apart) and the run went on without
     events; else 0."""
     rosenbrock_steps: int = 0
-    """Accepted steps taken by the Rosenbrock23 step (methods ``auto`` and ``rosenbrock23``; among `accepted`)."""
+    """Accepted steps taken by a Rosenbrock step (Rosenbrock23 or Rodas4: the stiff methods; among `accepted`)."""
     jacobian_evaluations: int = 0
     """Jacobians of the rhs evaluated (one per accepted Rosenbrock step's start; not among `rhs_evaluations`)."""
     lu_decompositions: int = 0
-    """LU decompositions of W = I - h d J (one per attempted Rosenbrock step)."""
+    """LU decompositions of W = I - h d J (Rodas4: I - h gamma J; one per attempted Rosenbrock step)."""
     switches: int = 0
     """Switches between the explicit pair and Rosenbrock23 (method ``auto``)."""
 

@@ -27,8 +27,9 @@ class SimulationSpec:
     """RK4 step (s), method ``rk4`` only; 0 chooses it from the closed loop's largest Jacobian eigenvalue."""
     tableau: str = "tsit5"
     """Adaptive method: an explicit pair, ``tsit5`` (Tsitouras 5(4)), ``dopri5`` (Dormand-Prince 5(4)) or ``bs3``
-    (Bogacki-Shampine 3(2)); or, continuous controllers only (ts = 0), ``auto`` (tsit5 switching to Rosenbrock23 on
-    the CasADi Jacobian where its steps are stability-limited, and back) or ``rosenbrock23`` alone."""
+    (Bogacki-Shampine 3(2)); or, continuous controllers only (ts = 0), ``auto`` (tsit5 switching to Rodas4 on the
+    CasADi Jacobian where its steps are stability-limited, and back: ``auto_rodas4``), ``auto_rosenbrock23`` (the same
+    with Rosenbrock23), or ``rodas4`` / ``rosenbrock23`` alone."""
     rtol: float = 3e-7
     """Adaptive: relative tolerance of the local error estimate (1), 0 < rtol < 1."""
     atol: float = 1e-9

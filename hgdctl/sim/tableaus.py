@@ -262,11 +262,104 @@ def _bs3() -> Tableau:
 TABLEAUS: dict[str, Tableau] = {t.name: t for t in (_dopri5(), _tsit5(), _bs3())}
 
 
+@dataclass(frozen=True)
+class RosenbrockTableau:
+    """A Rosenbrock method in Hairer & Wanner's transformed form (Solving ODEs II, IV.7, (7.25); code RODAS).
+
+    With W = I / (h gamma) - J (J the exact Jacobian, autonomous rhs) stage i solves
+    W u_i = f(y + sum_j a_ij u_j) + sum_j C_ij u_j / h, the solution is y + sum_j m_j u_j and the embedded
+    one y + sum_j m_hat_j u_j. The dense output is y(t + th h) = (1 - th) y0 + th (y1 + (1 - th) (D_1 + th D_2))
+    with D_r = sum_j dense[r, j] u_j (RODAS's CONTRO).
+
+    Attributes
+    ----------
+    name, title : str
+        ``method=`` key and the reference.
+    order, error_order, dense_order : int
+        Orders of the solution, the embedded solution and the continuous extension.
+    gamma : float
+        The diagonal gamma.
+    a, C : ndarray
+        Strictly lower-triangular (s, s) stage matrices of the transformed form.
+    m, m_hat : ndarray
+        Weights of the solution and the embedded solution, shape (s,).
+    dense : ndarray
+        (2, s) coefficients of D_1, D_2.
+    """
+
+    name: str
+    title: str
+    order: int
+    error_order: int
+    dense_order: int
+    gamma: float
+    a: np.ndarray
+    C: np.ndarray
+    m: np.ndarray
+    m_hat: np.ndarray
+    dense: np.ndarray
+
+    @property
+    def stages(self) -> int:
+        return len(self.m)
+
+    def classical(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(alpha, Gamma, b, b_hat) of the untransformed form (7.4): Gamma = (I / gamma - C)^-1, alpha = a Gamma,
+        b = m Gamma; the order conditions of Table IV.7.1 are written in these."""
+        s = self.stages
+        gam = np.linalg.inv(np.eye(s) / self.gamma - self.C)
+        return self.a @ gam, gam, self.m @ gam, self.m_hat @ gam
+
+
+def _rodas4() -> RosenbrockTableau:
+    # Hairer & Wanner's RODAS (METH = 1, rodas.f): the same doubles as OrdinaryDiffEq.jl's Rodas4Tableau and
+    # Numerical Recipes' StepperRoss; tests/test_rosenbrock.py checks the order conditions up to order 4.
+    s = 6
+    a = np.zeros((s, s))
+    a[1, :1] = [1.544000000000000]
+    a[2, :2] = [0.9466785280815826, 0.2557011698983284]
+    a[3, :3] = [3.314825187068521, 2.896124015972201, 0.9986419139977817]
+    a[4, :4] = [1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950]
+    a[5, :5] = [*a[4, :4], 1.0]  # stage 6 at the embedded solution y + sum_j a_5j u_j + u_5
+    C = np.zeros((s, s))
+    C[1, :1] = [-5.668800000000000]
+    C[2, :2] = [-2.430093356833875, -0.2063599157091915]
+    C[3, :3] = [-0.1073529058151375, -9.594562251023355, -20.47028614809616]
+    C[4, :4] = [7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160]
+    C[5, :5] = [8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136, -6.058818238834054]
+    dense = np.zeros((2, s))
+    dense[0, :5] = [10.12623508344586, -7.487995877610167, -34.80091861555747, -7.992771707568823, 1.025137723295662]
+    dense[1, :5] = [-0.6762803392801253, 6.087714651680015, 16.43084320892478, 24.76722511418386, -6.594389125716872]
+    return RosenbrockTableau(
+        name="rodas4",
+        title="Rodas4 (Hairer & Wanner, RODAS), order 4(3), stiffly accurate, L-stable, dense output order 3",
+        order=4,
+        error_order=3,
+        dense_order=3,
+        gamma=0.25,
+        a=a,
+        C=C,
+        m=np.array([*a[4, :4], 1.0, 1.0]),
+        m_hat=np.array([*a[4, :4], 1.0, 0.0]),
+        dense=dense,
+    )
+
+
+#: Rosenbrock methods in the transformed form (Rosenbrock23 has its own template, Shampine & Reichelt's form).
+ROSENBROCK_TABLEAUS: dict[str, RosenbrockTableau] = {t.name: t for t in (_rodas4(),)}
+
+#: The stiff partners of tsit5 in the switching methods ``auto_<partner>``.
+STIFF_PARTNERS = ("rosenbrock23", "rodas4")
+#: The partner of ``auto``: Rodas4, measured by ``hgdctl bench stiff`` (fewer steps and less CPU time than with
+#: Rosenbrock23 at the same accuracy on the settling QISMC and on the small-backlash draw).
+AUTO_PARTNER = "rodas4"
+
 #: Methods of a continuous loop besides the explicit pairs (`hgdctl.sim.integrators.AdaptiveLoop`; sampled-data
 #: loops are explicit only): ``rosenbrock23``, the L-stable linearly implicit Rosenbrock 2(3) of Shampine & Reichelt
-#: (1997, MATLAB's ode23s) on the rhs's exact CasADi Jacobian, and ``auto``, tsit5 switching to rosenbrock23 while the
-#: stiffness test flags its steps and back once the explicit pair's stability limit no longer binds
-#: (templates/rk_rosenbrock.c.in).
-STIFF_METHODS = ("auto", "rosenbrock23")
+#: (1997, MATLAB's ode23s) on the rhs's exact CasADi Jacobian; ``rodas4``, Hairer & Wanner's L-stable Rosenbrock 4(3)
+#: with its 3rd-order dense output, on the same Jacobian; ``auto_rosenbrock23`` / ``auto_rodas4``, tsit5 switching
+#: to that partner while the stiffness test flags its steps and back once the explicit pair's stability limit no
+#: longer binds (templates/rk_rosenbrock.c.in), and ``auto``, the same as ``auto_<AUTO_PARTNER>``.
+STIFF_METHODS = ("auto", "rosenbrock23", "rodas4", *(f"auto_{p}" for p in STIFF_PARTNERS))
 #: Every method name of ``method=`` / ``simulation.tableau``.
 METHOD_NAMES = (*TABLEAUS, *STIFF_METHODS)
