@@ -259,7 +259,7 @@ def test_result_carries_step_statistics_and_the_command() -> None:
     st = r.stats
     assert st.t_end == pytest.approx(d.simulation.horizon) and st.accepted > 1000 and 0 < st.rejected_fraction < 0.5
     assert 0 < st.min_step <= st.max_step <= d.simulation.max_step * 1.01 and st.rhs_evaluations >= 6 * st.accepted
-    assert r.u_cmd is not None and r.u_cmd.shape == r.u.shape and r.tableau == "tsit5" and r.rtol == 3e-7
+    assert r.u_cmd is not None and r.u_cmd.shape == r.u.shape and r.tableau == "auto" and r.rtol == 3e-7
     assert "rejected" in r.integration
     rk4 = closed_loop(d.replace(["simulation.horizon=0.002"])).run(method="rk4")
     assert rk4.method == "rk4" and rk4.stats.rejected == 0 and rk4.stats.min_step == rk4.dt > 0

@@ -17,6 +17,7 @@ from hgdctl.sim.adaptive import Settings
 from hgdctl.sim.events import lock_modes
 from hgdctl.sim.integrators import AdaptiveLoop
 from hgdctl.sim.metrics import KEYS, metrics
+from hgdctl.sim.tableaus import resolve
 
 #: Exact answer of the piecewise-linear system with events (rounding and the event tolerance 1e-10 of a step).
 EXACT_ATOL = 1e-12
@@ -118,7 +119,7 @@ def test_the_hand_written_baseline_locates_the_same_events_as_the_engine() -> No
 
     cl = closed_loop(load_design("designs/paper-qismc.toml", ["simulation.horizon=0.05"]))
     sim = cl.simulation
-    on = cl.run()
+    on = cl.run(tableau="tsit5")  # the hand-written C's method
     x0 = np.array(sim.x0)
     w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
     out, st = hand_adaptive(handwritten_library(), w0, handwritten_parameters(cl), sim.horizon, sim, events=True)
@@ -142,7 +143,7 @@ def test_sampled_data_event_location_keeps_the_converged_answer_and_removes_reje
     assert sim.ts > 0
 
     def run(events: bool, rtol: float, atol: float):  # noqa: ANN202 - SimResult
-        s = Settings(sim.tableau, rtol, atol, sim.max_step, sim.max_attempts, sampled_events=events)
+        s = Settings(resolve(sim.tableau, True), rtol, atol, sim.max_step, sim.max_attempts, sampled_events=events)
         return cl.run_adaptive(None, None, None, s)
 
     tight = metrics(run(False, 1e-11, 1e-13))
@@ -164,15 +165,15 @@ BENCH_RK4_AGREE = 1e-9
 
 
 def test_bench_sim_runs_and_its_hand_written_loop_takes_hgdctls_steps(capsys: pytest.CaptureFixture[str]) -> None:
-    """`hgdctl bench sim` on a short horizon: the hand-written C with events takes hgdctl's accepted steps (to
-    within 2), and both RK4 loops over the same span end in the same state (the rhs comparison is like for like)."""
+    """`hgdctl bench sim` on a short horizon: the hand-written C with events takes the accepted steps of hgdctl
+    with its method, tsit5 (to within 2), and both RK4 loops over the same span end in the same state (the rhs comparison is like for like)."""
     import re
 
     from hgdctl.app.cli import main
 
     assert main(["bench", "sim", "--horizon", "0.002", "--repeat", "1", "--skip-baseline"]) == 0
     out = capsys.readouterr().out
-    ours = int(re.search(r"atol 1e-09: (\d+) steps", out).group(1))  # type: ignore[union-attr]
+    ours = int(re.search(r"with tsit5 alone +: +[\d.]+ ms +\((\d+) steps", out).group(1))  # type: ignore[union-attr]
     hand = int(re.search(r"hand-written C, events on +: +[\d.]+ ms +\((\d+) steps", out).group(1))  # type: ignore[union-attr]
     assert abs(ours - hand) <= 2
     agree = re.search(r"right-hand side, RK4 at 8e-08 s over 0.002 s: .* ratio [\d.]+; final states within (\S+)", out)

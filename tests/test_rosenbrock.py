@@ -136,7 +136,7 @@ def test_auto_through_the_design_file(stiff_qismc) -> None:  # noqa: ANN001
 
 def test_tsit5_default_bit_identical_to_the_explicit_engine() -> None:
     """Paper QISMC at the defaults, as measured on the engine before the stiff methods (commit 280cc16)."""
-    r = closed_loop(load_design(PAPER)).run()
+    r = closed_loop(load_design(PAPER)).run(tableau="tsit5")
     st = r.stats
     assert st is not None and r.tableau == "tsit5"
     assert repr(r.int_e2) == "5.714240731017175e-06"
@@ -159,11 +159,16 @@ def test_stats_default_to_zero_for_the_stiff_slots() -> None:
     assert st.explicit_steps == 1 and "Jacobians" not in st.summary
 
 
-def test_a_sampled_design_refuses_the_stiff_methods() -> None:
+def test_a_sampled_design_refuses_the_stiff_methods_and_runs_auto_with_tsit5() -> None:
     from hgdctl.core.errors import DesignError
 
-    with pytest.raises(DesignError, match="simulation.tableau"):
-        load_design(PAPER, ["simulation.ts=1e-5", 'simulation.tableau="auto"'])
+    for stiff in ("auto_rodas4", "auto_rosenbrock23", "rodas4", "rosenbrock23"):
+        with pytest.raises(DesignError, match="simulation.tableau"):
+            load_design(PAPER, ["simulation.ts=1e-5", f'simulation.tableau="{stiff}"'])
+    cl = closed_loop(load_design(PAPER, ["simulation.ts=1e-5", "simulation.horizon=0.005"]))  # the default, auto
+    a, b = cl.run(), cl.run(tableau="tsit5")
+    assert cl.simulation.tableau == "auto" and a.tableau == b.tableau == "tsit5"
+    assert repr(a.int_e2) == repr(b.int_e2) and a.stats == b.stats
 
 
 def test_bench_stiff_prints_both_methods(capsys: pytest.CaptureFixture) -> None:

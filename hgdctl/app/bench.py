@@ -114,12 +114,17 @@ def hand_adaptive(
     return out, st
 
 
-def _without_events(cl: Any) -> Any:
-    """The default run of a `ClosedLoop` with the engine integrating across the switches (no event location)."""
+#: The method of the hand-written C baselines (`handwritten_loop.c.in`): hgdctl runs it too for "the same algorithm".
+HAND_METHOD = "tsit5"
+
+
+def _without_events(cl: Any, tableau: str = HAND_METHOD) -> Any:
+    """A run of a `ClosedLoop` at its tolerances with the engine integrating across the switches (no event
+    location), by ``tableau``."""
     from hgdctl.sim.adaptive import Settings
 
     sim = cl.simulation
-    s = Settings(sim.tableau, sim.rtol, sim.atol, sim.max_step, sim.max_attempts, events=False)
+    s = Settings(tableau, sim.rtol, sim.atol, sim.max_step, sim.max_attempts, events=False)
     return cl.run_adaptive(None, None, None, s)
 
 
@@ -153,14 +158,22 @@ def bench_sim(args: argparse.Namespace) -> int:
     )
     print(f"  accuracy vs the same method at rtol 1e-11: every metric within {err_all:.1e} (true peaks included)")
     print(f"hgdctl default run           : {ours * 1e3:9.2f} ms  (CPU time of this process, best of {args.repeat})")
+    rt = cl.run(tableau=HAND_METHOD)
+    ours_t = best_of(lambda: cl.run(tableau=HAND_METHOD), args.repeat, CPU)
+    stt = rt.stats
+    assert stt is not None
+    print(
+        f"hgdctl with {HAND_METHOD} alone     : {ours_t * 1e3:9.2f} ms  ({stt.accepted} steps, every metric within "
+        f"{_metric_error(metrics(rt), ref, KEYS):.1e}; the hand-written C's method)"
+    )
     off = _without_events(cl)
     t_off = best_of(lambda: _without_events(cl), args.repeat, CPU)
     so = off.stats
     assert so is not None
     print(
-        f"  event location: {st.events} events ({st.mode_flips} mode flips, {st.event_evaluations} rhs evaluations); "
-        f"rejected steps {so.rejected_fraction:.1%} without, {st.rejected_fraction:.1%} with; accepted steps "
-        f"{so.accepted} / {st.accepted}; without it {t_off * 1e3:.2f} ms, every metric within "
+        f"  {HAND_METHOD} event location: {stt.events} events ({stt.mode_flips} mode flips, {stt.event_evaluations} rhs "
+        f"evaluations); rejected steps {so.rejected_fraction:.1%} without, {stt.rejected_fraction:.1%} with; accepted "
+        f"steps {so.accepted} / {stt.accepted}; without it {t_off * 1e3:.2f} ms, every metric within "
         f"{_metric_error(metrics(off), ref, KEYS):.1e}"
     )
 
@@ -168,7 +181,7 @@ def bench_sim(args: argparse.Namespace) -> int:
     hw = handwritten_library()
     prm = handwritten_parameters(cl)
     w0 = np.r_[x0, cl.controller.init(x0), 0.0, 0.0]
-    for events, t_ours, res in ((True, ours, r), (False, t_off, off)):
+    for events, t_ours, res in ((True, ours_t, rt), (False, t_off, off)):
         hand = best_of(lambda events=events: hand_adaptive(hw, w0, prm, horizon, sim, events), args.repeat, CPU)
         out, hst = hand_adaptive(hw, w0, prm, horizon, sim, events)
         hrej = hst[1] / (hst[0] + hst[1])
@@ -286,6 +299,7 @@ def bench_events(args: argparse.Namespace) -> int:
     from hgdctl.config.design import load_design
     from hgdctl.sim.adaptive import Settings
     from hgdctl.sim.metrics import KEYS, metrics
+    from hgdctl.sim.tableaus import resolve
 
     print(
         "| scenario | run (ms) without / with | accepted steps | rejected | stability-limited | events (flips) "
@@ -302,7 +316,7 @@ def bench_events(args: argparse.Namespace) -> int:
         sim = cl.simulation
 
         def run(events: bool, rtol: float = sim.rtol, atol: float = sim.atol, cl: Any = cl, sim: Any = sim) -> Any:
-            s = Settings(sim.tableau, rtol, atol, sim.max_step, sim.max_attempts, events, events)
+            s = Settings(resolve(sim.tableau, sim.ts > 0), rtol, atol, sim.max_step, sim.max_attempts, events, events)
             return cl.run_adaptive(None, None, None, s)
 
         ref = metrics(run(False, 1e-11, 1e-13))
@@ -535,32 +549,47 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
         list(pool.map(hand, samples))
     t_hand = time.perf_counter() - t
 
-    # hgdctl: the campaign's own local backend (draw, run, metrics, SQLite commit per run).
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "local"
-        identity = {"digest": setup.digest, "seed": "0", "n": str(args.n), "design": design.name}
-        db = open_folder(out, identity, resume=False)
-        t = time.perf_counter()
-        run_local(setup, 0, list(range(args.n)), args.workers, None, db, None)
-        t_ours = time.perf_counter() - t
-        db.close()
-        t = time.perf_counter()
-        export(out, setup, 0)
-        t_export = time.perf_counter() - t
-        local_rows = read_runs(out)
-    rate_hand, rate_ours = args.n / t_hand, args.n / t_ours
-    frac = [r["rejected"] / max(r["accepted"] + r["rejected"], 1) for r in local_rows]
+    # hgdctl: the campaign's own local backend (draw, run, metrics, SQLite commit per run), with the hand-written
+    # C's method and with the design's default.
+    def campaign(setup: Any) -> tuple[float, list[dict], float]:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "local"
+            identity = {"digest": setup.digest, "seed": "0", "n": str(args.n), "design": design.name}
+            db = open_folder(out, identity, resume=False)
+            t = time.perf_counter()
+            run_local(setup, 0, list(range(args.n)), args.workers, None, db, None)
+            t_run = time.perf_counter() - t
+            db.close()
+            t = time.perf_counter()
+            export(out, setup, 0)
+            return t_run, read_runs(out), time.perf_counter() - t
+
+    same_method = not args.dt and sim.tableau != HAND_METHOD
+    if same_method:
+        setup_hand = campaign_of(design.replace([f'simulation.tableau="{HAND_METHOD}"']))
+        loop_of(setup_hand).run(warn=False)
+        t_same, same_rows, _ = campaign(setup_hand)
+    t_ours, local_rows, t_export = campaign(setup)
+    if not same_method:
+        t_same, same_rows = t_ours, local_rows
+    rate_hand, rate_same, rate_ours = args.n / t_hand, args.n / t_same, args.n / t_ours
+
+    def rejected_of(rows: list[dict]) -> str:
+        frac = [r["rejected"] / max(r["accepted"] + r["rejected"], 1) for r in rows]
+        return f"rejected steps: median {np.median(frac):.1%}, max {np.max(frac):.1%}"
+
     note = f"; rejected steps: median {np.median(rejected):.1%}" if rejected else ""
     what = "fixed RK4" if args.dt else "with hgdctl's event location"
     print(
         f"hand-written C, same method: {rate_hand:7.2f} simulations/s  ({t_hand:.2f} s; {what}; final state only{note})"
     )
-    print(
-        f"hgdctl montecarlo, local   : {rate_ours:7.2f} simulations/s  ({t_ours:.2f} s; logs, true peaks, metrics, "
-        f"SQLite; rejected steps: median {np.median(frac):.1%}, max {np.max(frac):.1%})"
-    )
-    print(f"throughput ratio           : {rate_ours / rate_hand:7.1%}  (target >= 75 %)")
-    pairs = [(same[int(r["index"])], r) for r in local_rows if int(r["index"]) in same and r["status"] == "ok"]
+    if same_method:
+        print(
+            f"hgdctl montecarlo, {HAND_METHOD}    : {rate_same:7.2f} simulations/s  ({t_same:.2f} s; the same method; "
+            f"logs, true peaks, metrics, SQLite; {rejected_of(same_rows)})"
+        )
+    print(f"throughput ratio           : {rate_same / rate_hand:7.1%}  (the same method; target >= 75 %)")
+    pairs = [(same[int(r["index"])], r) for r in same_rows if int(r["index"]) in same and r["status"] == "ok"]
     if pairs:
         steps = max(abs(h[0] - r["accepted"]) for h, r in pairs)
         ie = [abs(h[1] - r["int_e2"]) / abs(r["int_e2"]) for h, r in pairs]
@@ -569,6 +598,10 @@ def bench_montecarlo(args: argparse.Namespace) -> int:
             f"(of {min(r['accepted'] for _, r in pairs)}-{max(r['accepted'] for _, r in pairs)}), int e^2 dt "
             f"within {min(ie):.1e}-{max(ie):.1e}"
         )
+    print(
+        f"hgdctl montecarlo, default : {rate_ours:7.2f} simulations/s  ({t_ours:.2f} s; {r.integration.split(':')[0]}; "
+        f"logs, true peaks, metrics, SQLite; {rejected_of(local_rows)}; target >= 50)"
+    )
     print(f"exports (csv, json, md, png) once per campaign: {t_export:.2f} s")
     if args.no_dask:
         return 0

@@ -25,7 +25,7 @@ from typing import Any
 
 #: The coarser rtol the default is compared with (faster, and short of the requirement).
 COARSE_RTOL = 1e-6
-#: Tableaus compared at matched accuracy, and the rtols tried for each.
+#: The explicit pairs compared at matched accuracy (the first at the default rtol), and the rtols tried for each.
 TABLEAUS = ("tsit5", "dopri5", "bs3")
 TABLEAU_RTOLS = (1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10)
 #: The default-tolerance table's header line.
@@ -174,17 +174,17 @@ def tableau_lines(args: argparse.Namespace) -> list[str]:
         assert r.stats is not None
         return max(A.errors(metrics(r), ref).values()), r.stats.rhs_evaluations
 
-    target, evals = measure(sim.tableau, sim.rtol)
+    target, evals = measure(TABLEAUS[0], sim.rtol)
     out = [
-        f"Tableaus on paper QISMC ({args.horizon:g} s), matched to {sim.tableau} at rtol {A.rtol_label(sim.rtol)} "
+        f"Tableaus on paper QISMC ({args.horizon:g} s), matched to {TABLEAUS[0]} at rtol {A.rtol_label(sim.rtol)} "
         f"(every metric within {A.exp_format(target)} of rtol 1e-11); for the others the rtol of "
         f"{', '.join(A.rtol_label(r) for r in TABLEAU_RTOLS)} whose worst metric is nearest to that:",
         "",
         "| tableau | rtol | every metric within | rhs evaluations |",
         "|---|---|---|---|",
-        f"| {sim.tableau} | {A.rtol_label(sim.rtol)} | {A.exp_format(target)} | {_thousands(evals)} |",
+        f"| {TABLEAUS[0]} | {A.rtol_label(sim.rtol)} | {A.exp_format(target)} | {_thousands(evals)} |",
     ]
-    for tableau in (t for t in TABLEAUS if t != sim.tableau):
+    for tableau in (t for t in TABLEAUS if t != TABLEAUS[0]):
         tried = [(rtol, *measure(tableau, rtol)) for rtol in TABLEAU_RTOLS]
         rtol, err, n = min(tried, key=lambda x: abs(math.log(x[1] / target)) if x[1] > 0 else math.inf)
         out.append(f"| {tableau} | {A.rtol_label(rtol)} | {A.exp_format(err)} | {_thousands(n)} |")

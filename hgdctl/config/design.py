@@ -35,7 +35,7 @@ from hgdctl.model.sensing import SensingSpec
 from hgdctl.model.spec import DRIVE_DATA, PlantSpec
 from hgdctl.sim.integrators import RTOL_MIN
 from hgdctl.sim.spec import SimulationSpec
-from hgdctl.sim.tableaus import STIFF_METHODS
+from hgdctl.sim.tableaus import STIFF_METHODS, resolve
 
 __all__ = [
     "ControllerSpec",
@@ -353,7 +353,7 @@ def validate(d: Design) -> None:
     _need(s.max_attempts >= 1, d, "simulation.max_attempts", f"must be >= 1, got {s.max_attempts}; e.g. 1000000")
     if s.ts > 0:
         _need(
-            s.method != "adaptive" or s.tableau not in STIFF_METHODS,
+            s.method != "adaptive" or resolve(s.tableau, True) not in STIFF_METHODS,
             d,
             "simulation.tableau",
             f"{s.tableau!r} is for continuous controllers; a sampled-data loop (ts > 0) integrates with an explicit "

@@ -66,7 +66,7 @@ from hgdctl.sim.steps import (
     run_cost,
 )
 from hgdctl.sim.steps import auto_step as _auto_step
-from hgdctl.sim.tableaus import METHOD_NAMES, STIFF_METHODS
+from hgdctl.sim.tableaus import METHOD_NAMES, STIFF_METHODS, resolve
 
 __all__ = [
     "AUTO_STABILITY_RATIO",
@@ -684,7 +684,7 @@ class ClosedLoop:
             )
         if method == "rk4":
             return self._with_rk4_stats(self.run_rk4(p, x0, dt, disturbance, warn, noise_seed))
-        tableau = tableau or sim.tableau
+        tableau = resolve(tableau or sim.tableau, sim.ts > 0)
         if tableau not in METHOD_NAMES:
             raise SimulationError(
                 f"{self.source}: simulation.tableau: unknown {tableau!r}; use one of {', '.join(sorted(METHOD_NAMES))}"

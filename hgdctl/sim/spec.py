@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from hgdctl.sim.tableaus import DEFAULT_TABLEAU
+
 #: Default of ``max_steps``: about 3.6 minutes of the compiled loop at the 4.6e6 RK4 steps/s measured
 #: for the paper's drive (README, Simulation), a bound that a mistyped horizon or gain cannot pass silently.
 MAX_STEPS = 1_000_000_000
@@ -25,11 +27,12 @@ class SimulationSpec:
     from the log)."""
     dt: float = 0.0
     """RK4 step (s), method ``rk4`` only; 0 chooses it from the closed loop's largest Jacobian eigenvalue."""
-    tableau: str = "tsit5"
-    """Adaptive method: an explicit pair, ``tsit5`` (Tsitouras 5(4)), ``dopri5`` (Dormand-Prince 5(4)) or ``bs3``
-    (Bogacki-Shampine 3(2)); or, continuous controllers only (ts = 0), ``auto`` (tsit5 switching to Rodas4 on the
-    CasADi Jacobian where its steps are stability-limited, and back: ``auto_rodas4``), ``auto_rosenbrock23`` (the same
-    with Rosenbrock23), or ``rodas4`` / ``rosenbrock23`` alone."""
+    tableau: str = DEFAULT_TABLEAU
+    """Adaptive method: ``auto``, the default (tsit5 switching to Rodas4 on the CasADi Jacobian where its steps are
+    stability-limited, and back: ``auto_rodas4``; a sampled-data loop integrates it with tsit5); an explicit pair,
+    ``tsit5`` (Tsitouras 5(4)), ``dopri5`` (Dormand-Prince 5(4)) or ``bs3`` (Bogacki-Shampine 3(2)); or, continuous
+    controllers only (ts = 0), ``auto_rosenbrock23`` (tsit5 switching to Rosenbrock23), ``auto_rodas4``, or
+    ``rodas4`` / ``rosenbrock23`` alone."""
     rtol: float = 3e-7
     """Adaptive: relative tolerance of the local error estimate (1), 0 < rtol < 1."""
     atol: float = 1e-9

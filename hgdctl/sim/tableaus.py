@@ -363,3 +363,13 @@ AUTO_PARTNER = "rodas4"
 STIFF_METHODS = ("auto", "rosenbrock23", "rodas4", *(f"auto_{p}" for p in STIFF_PARTNERS))
 #: Every method name of ``method=`` / ``simulation.tableau``.
 METHOD_NAMES = (*TABLEAUS, *STIFF_METHODS)
+#: The default method: ``auto`` (measured: as fast as tsit5 on the paper's continuous scenarios at the same
+#: accuracy, and 1.45x the Monte Carlo throughput, whose small-backlash draws tsit5 takes stability-limited).
+DEFAULT_TABLEAU = "auto"
+#: What ``auto`` integrates a sampled-data loop with (its stiff methods are for continuous loops only).
+SAMPLED_AUTO = "tsit5"
+
+
+def resolve(method: str, sampled: bool) -> str:
+    """The method a loop runs for the name ``method``: ``auto`` is `SAMPLED_AUTO` in a sampled-data loop."""
+    return SAMPLED_AUTO if sampled and method == "auto" else method
