@@ -166,7 +166,8 @@ BENCH_RK4_AGREE = 1e-9
 
 def test_bench_sim_runs_and_its_hand_written_loop_takes_hgdctls_steps(capsys: pytest.CaptureFixture[str]) -> None:
     """`hgdctl bench sim` on a short horizon: the hand-written C with events takes the accepted steps of hgdctl
-    with its method, tsit5 (to within 2), and both RK4 loops over the same span end in the same state (the rhs comparison is like for like)."""
+    with its method, tsit5 (to within 2), and both RK4 loops over the same span end in the same state (the rhs
+    comparison is like for like)."""
     import re
 
     from hgdctl.app.cli import main

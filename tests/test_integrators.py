@@ -5,9 +5,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+import rigid_body
 import scipy.integrate
 import scipy.linalg
-import scipy.special
 
 from hgdctl.config.build import closed_loop
 from hgdctl.config.design import load_design
@@ -93,30 +93,13 @@ def test_order_fitted_from_fixed_step_errors(method: str) -> None:
     Global error at the end ~ h^p; the dense output's local error (one step from the exact
     value, read at theta = 1/3 through the log) ~ h^(q + 1).
     """
-    w, p = ca.SX.sym("w", 3), ca.SX.sym("p")
-    rhs = ca.Function("rigid", [w, p], [ca.vertcat(w[1] * w[2], -w[0] * w[2], -p * w[0] * w[1])])
-    loop = AdaptiveLoop(rhs, None, method=method)
-    tab = TABLEAUS[method]
-    w0 = [0.0, 1.0, 1.0]
-
-    def exact(t: float) -> np.ndarray:
-        return np.array(scipy.special.ellipj(t, 0.51)[:3])
-
-    horizon = 4.0
+    engine, tab = rigid_body.loop(method), TABLEAUS[method]
     steps = np.array([40, 80, 160]) if tab.order == 5 else np.array([160, 320, 640])
-    global_err = []
-    for n in steps:
-        r = loop.run(w0, [0.51], None, 1, horizon, fixed_step=horizon / n)
-        assert r.ok and r.stats.accepted == n
-        global_err.append(np.max(np.abs(r.states[-1] - exact(horizon))))
-    assert abs(np.polyfit(np.log(horizon / steps), np.log(global_err), 1)[0] - tab.order) < ORDER_TOL
-    hs = np.array([0.2, 0.1, 0.05])
-    dense_err = []
-    for h in hs:
-        r = loop.run(w0, [0.51], None, 3, h / 3, fixed_step=h)
-        assert r.stats.accepted == 1
-        dense_err.append(np.max(np.abs(r.states[1] - exact(h / 3))))
-    assert abs(np.polyfit(np.log(hs), np.log(dense_err), 1)[0] - (tab.dense_order + 1)) < ORDER_TOL
+    order, runs = rigid_body.global_order(engine, steps)
+    assert all(r.ok and r.stats.accepted == n for r, n in zip(runs, steps, strict=True))
+    assert abs(order - tab.order) < ORDER_TOL
+    dense = rigid_body.dense_order(engine, np.array([0.2, 0.1, 0.05]), 1, 3)
+    assert abs(dense - (tab.dense_order + 1)) < ORDER_TOL
 
 
 def test_rhs_evaluations_within_2x_of_scipy_rk45_on_paper_qismc() -> None:

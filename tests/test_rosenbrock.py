@@ -3,11 +3,13 @@ fitted order on an exact solution, the explicit pair at tight tolerance; and the
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 import pytest
+import rigid_body
 import scipy.linalg
-import scipy.special
 
 from hgdctl.config.build import closed_loop
 from hgdctl.config.design import load_design
@@ -55,14 +57,20 @@ def _worst(a, b) -> dict[str, float]:  # noqa: ANN001 - two Metrics
     return out
 
 
-@pytest.mark.parametrize("method", ["auto", "auto_rosenbrock23", "rosenbrock23"])
-def test_stiff_linear_system_matches_expm(method: str) -> None:
+def _stiff_run(method: str) -> tuple[AdaptiveLoop, np.ndarray, Any]:
+    """The stiff linear system over 2 s by ``method`` (rtol 1e-8), checked against expm at every log instant."""
     loop, m = _stiff_linear()
     w0 = np.array([1.0, 1.0])
     r = loop.run(w0, [0.0], None, 20, 0.1, rtol=1e-8, atol=1e-12, method=method)
     assert r.ok and r.method == method
     exact = np.array([scipy.linalg.expm(m * t) @ w0 for t in r.time])
     assert np.max(np.abs(r.states - exact)) < STIFF_EXPM_ATOL
+    return loop, w0, r
+
+
+@pytest.mark.parametrize("method", ["auto", "auto_rosenbrock23", "rosenbrock23"])
+def test_stiff_linear_system_matches_expm(method: str) -> None:
+    loop, w0, r = _stiff_run(method)
     st = r.stats
     assert st.rosenbrock_steps > 0 and st.jacobian_evaluations >= st.rosenbrock_steps > 0
     assert st.lu_decompositions >= st.rosenbrock_steps  # one per attempt, rejected ones too
@@ -78,28 +86,12 @@ def test_stiff_linear_system_matches_expm(method: str) -> None:
 
 def test_rosenbrock23_order_two_at_fixed_steps() -> None:
     """Euler's rigid body (exact: Jacobi sn, cn, dn with m = 0.51): global error ~ h^2, dense output's local ~ h^3."""
-    w, p = ca.SX.sym("w", 3), ca.SX.sym("p")
-    rhs = ca.Function("rigid", [w, p], [ca.vertcat(w[1] * w[2], -w[0] * w[2], -p * w[0] * w[1])])
-    loop = AdaptiveLoop(rhs, None, method="rosenbrock23")
-    w0 = [0.0, 1.0, 1.0]
-
-    def exact(t: float) -> np.ndarray:
-        return np.array(scipy.special.ellipj(t, 0.51)[:3])
-
-    horizon, steps = 4.0, np.array([160, 320, 640])
-    global_err = []
-    for n in steps:
-        r = loop.run(w0, [0.51], None, 1, horizon, fixed_step=horizon / n)
-        assert r.ok and r.stats.accepted == r.stats.rosenbrock_steps == n
-        global_err.append(np.max(np.abs(r.states[-1] - exact(horizon))))
-    assert abs(np.polyfit(np.log(horizon / steps), np.log(global_err), 1)[0] - 2.0) < ORDER_TOL
-    hs = np.array([0.2, 0.1, 0.05])
-    dense_err = []
-    for h in hs:
-        r = loop.run(w0, [0.51], None, 3, h / 3, fixed_step=h)
-        assert r.stats.accepted == 1
-        dense_err.append(np.max(np.abs(r.states[1] - exact(h / 3))))
-    assert abs(np.polyfit(np.log(hs), np.log(dense_err), 1)[0] - 3.0) < ORDER_TOL
+    engine = rigid_body.loop("rosenbrock23")
+    steps = np.array([160, 320, 640])
+    order, runs = rigid_body.global_order(engine, steps)
+    assert all(r.ok and r.stats.accepted == r.stats.rosenbrock_steps == n for r, n in zip(runs, steps, strict=True))
+    assert abs(order - 2.0) < ORDER_TOL
+    assert abs(rigid_body.dense_order(engine, np.array([0.2, 0.1, 0.05]), 1, 3) - 3.0) < ORDER_TOL
 
 
 @pytest.fixture(scope="module")
@@ -262,39 +254,22 @@ def test_rodas4_coefficients_satisfy_the_order_conditions() -> None:
 
 
 def test_rodas4_order_four_and_dense_output_at_fixed_steps() -> None:
-    """Euler's rigid body: global error ~ h^4; the dense output's one-step error ~ h^(3 + 1) at least."""
-    w, p = ca.SX.sym("w", 3), ca.SX.sym("p")
-    rhs = ca.Function("rigid", [w, p], [ca.vertcat(w[1] * w[2], -w[0] * w[2], -p * w[0] * w[1])])
-    loop = AdaptiveLoop(rhs, None, method="rodas4")
-
-    def exact(t: float) -> np.ndarray:
-        return np.array(scipy.special.ellipj(t, 0.51)[:3])
-
-    horizon, steps = 4.0, np.array([40, 80, 160])
-    err = []
-    for n in steps:
-        r = loop.run([0.0, 1.0, 1.0], [0.51], None, 1, horizon, fixed_step=horizon / n)
-        assert r.ok and r.stats.accepted == r.stats.rosenbrock_steps == n and r.stats.explicit_steps == 0
-        err.append(np.max(np.abs(r.states[-1] - exact(horizon))))
-    assert abs(np.polyfit(np.log(horizon / steps), np.log(err), 1)[0] - 4.0) < RODAS_ORDER_TOL
-    t0, hs = 0.7, np.array([0.4, 0.2, 0.1, 0.05])  # a generic start (not the symmetric t = 0)
-    for th in (1 / 3, 0.8):
-        dense = []
-        for h in hs:
-            r = loop.run(exact(t0), [0.51], None, 1, th * h, fixed_step=h)
-            assert r.stats.accepted == 1
-            dense.append(np.max(np.abs(r.states[1] - exact(t0 + th * h))))
-        assert np.polyfit(np.log(hs), np.log(dense), 1)[0] > 4.0 - RODAS_ORDER_TOL
+    """Euler's rigid body: global error ~ h^4; the dense output's one-step error ~ h^(3 + 1) at least, read inside
+    the step at theta = 1/3 and 4/5 from a generic start."""
+    engine = rigid_body.loop("rodas4")
+    steps = np.array([40, 80, 160])
+    order, runs = rigid_body.global_order(engine, steps)
+    assert all(r.ok and r.stats.accepted == r.stats.rosenbrock_steps == n for r, n in zip(runs, steps, strict=True))
+    assert all(r.stats.explicit_steps == 0 for r in runs)
+    assert abs(order - 4.0) < RODAS_ORDER_TOL
+    hs = np.array([0.4, 0.2, 0.1, 0.05])
+    for index, n_log in ((1, 3), (4, 5)):
+        assert rigid_body.dense_order(engine, hs, index, n_log, t0=0.7) > 4.0 - RODAS_ORDER_TOL
 
 
 @pytest.mark.parametrize("method", ["auto_rodas4", "rodas4"])
 def test_rodas4_stiff_linear_system_matches_expm(method: str) -> None:
-    loop, m = _stiff_linear()
-    w0 = np.array([1.0, 1.0])
-    r = loop.run(w0, [0.0], None, 20, 0.1, rtol=1e-8, atol=1e-12, method=method)
-    assert r.ok and r.method == method
-    exact = np.array([scipy.linalg.expm(m * t) @ w0 for t in r.time])
-    assert np.max(np.abs(r.states - exact)) < STIFF_EXPM_ATOL
+    loop, w0, r = _stiff_run(method)
     st = r.stats
     assert st.rosenbrock_steps > 0 and st.lu_decompositions >= st.rosenbrock_steps
     ros23 = loop.run(w0, [0.0], None, 20, 0.1, rtol=1e-8, atol=1e-12, method="rosenbrock23")

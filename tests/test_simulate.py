@@ -178,7 +178,7 @@ def test_the_readme_python_api_block_runs_and_prints_what_its_comments_say(capsy
     printed = capsys.readouterr().out.splitlines()
     comments = [ln.split("# ", 1)[1] for ln in block.splitlines() if ln.startswith("print(")]
     assert len(printed) == len(comments)
-    quoted = [(out, said) for out, said in zip(printed, comments) if any(ch.isdigit() for ch in said)]
+    quoted = [(out, said) for out, said in zip(printed, comments, strict=True) if any(ch.isdigit() for ch in said)]
     assert quoted  # the integration summary
     for out, said in quoted:
         prefix = said.split("...", 1)[0].rstrip(" ,")

@@ -171,10 +171,10 @@ def bench_sim(args: argparse.Namespace) -> int:
     so = off.stats
     assert so is not None
     print(
-        f"  {HAND_METHOD} event location: {stt.events} events ({stt.mode_flips} mode flips, {stt.event_evaluations} rhs "
-        f"evaluations); rejected steps {so.rejected_fraction:.1%} without, {stt.rejected_fraction:.1%} with; accepted "
-        f"steps {so.accepted} / {stt.accepted}; without it {t_off * 1e3:.2f} ms, every metric within "
-        f"{_metric_error(metrics(off), ref, KEYS):.1e}"
+        f"  {HAND_METHOD} event location: {stt.events} events ({stt.mode_flips} mode flips, "
+        f"{stt.event_evaluations} rhs evaluations); rejected steps {so.rejected_fraction:.1%} without, "
+        f"{stt.rejected_fraction:.1%} with; accepted steps {so.accepted} / {stt.accepted}; without it "
+        f"{t_off * 1e3:.2f} ms, every metric within {_metric_error(metrics(off), ref, KEYS):.1e}"
     )
 
     # The same pair, step control and event location written by hand (no log, no dense-output log, no peaks).

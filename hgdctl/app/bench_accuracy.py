@@ -111,7 +111,8 @@ def default_table(args: argparse.Namespace) -> tuple[list[str], list[str]]:
         sampled = bool(sim.ts)
         row = _Row(f"{label} (ts = {A.rtol_label(sim.ts)})" if sampled else label, label)
         _progress(
-            f"[{i}/{len(scenarios)}] {row.label}: timing, rtol 1e-11 over {h_tight:g} s, LSODA and RK4 over {h_lsoda:g} s"
+            f"[{i}/{len(scenarios)}] {row.label}: timing, rtol 1e-11 over {h_tight:g} s, "
+            f"LSODA and RK4 over {h_lsoda:g} s"
         )
         default_rtol = sim.rtol
         r = cl.run()

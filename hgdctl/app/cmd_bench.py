@@ -124,6 +124,20 @@ def _explore(args: argparse.Namespace) -> int:
     return bench_explore(args)
 
 
+def _horizon(b: argparse.ArgumentParser) -> None:
+    b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
+
+
+def _repeat(b: argparse.ArgumentParser, default: int = 5) -> None:
+    b.add_argument(
+        "--repeat",
+        type=int,
+        default=default,
+        metavar="N",
+        help="timing repeats, the best is kept (default %(default)s)",
+    )
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bench`` and its subcommands: sim, events, accuracy, stiff, explore, export, montecarlo,
     surface-precision, surface-weight, cli."""
@@ -143,7 +157,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "control.input_output_response (RK45) on the same right-hand side; print the ratios."
         ),
     )
-    b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
+    _horizon(b)
     b.add_argument(
         "--rk4-dt",
         type=float,
@@ -153,7 +167,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "1e-8 s whose logged metrics are as accurate as the default run's)",
     )
     b.add_argument("--rtol", type=float, default=1e-8, help="RK45 relative tolerance of the baseline (default 1e-8)")
-    b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
+    _repeat(b)
     b.add_argument("--skip-baseline", action="store_true", help="skip the slow input_output_response run")
     b.set_defaults(handler=_sim)
 
@@ -166,8 +180,8 @@ def register(sub: argparse._SubParsersAction) -> None:
             "time, steps, rejected and stability-limited fractions, events and the accuracy against rtol 1e-11."
         ),
     )
-    b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
-    b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
+    _horizon(b)
+    _repeat(b)
     b.set_defaults(handler=_events)
 
     b = bsub.add_parser(
@@ -190,7 +204,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "comparison with rtol 1e-11 (default %(default)s); it also caps the horizons of the LSODA references "
         "(10 ms) and of the sampled-data designs' comparisons (2 to 20 ms)",
     )
-    b.add_argument("--repeat", type=int, default=5, metavar="N", help="timing repeats, the best is kept (default 5)")
+    _repeat(b)
     b.set_defaults(handler=_accuracy)
 
     b = bsub.add_parser(
@@ -205,8 +219,8 @@ def register(sub: argparse._SubParsersAction) -> None:
             "rtol 1e-11."
         ),
     )
-    b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
-    b.add_argument("--repeat", type=int, default=3, metavar="N", help="timing repeats, the best is kept (default 3)")
+    _horizon(b)
+    _repeat(b, 3)
     b.set_defaults(handler=_stiff)
 
     b = bsub.add_parser(
@@ -236,7 +250,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument(
         "--workers", type=int, default=2, metavar="W", help="processes / threads on each side (default %(default)s)"
     )
-    b.add_argument("--horizon", type=float, default=0.2, metavar="SECONDS", help="simulated time (default %(default)s)")
+    _horizon(b)
     b.add_argument(
         "--dt",
         type=float,
