@@ -57,7 +57,9 @@ from hgdctl.sim.rkresult import SampledResult as SampledResult
 from hgdctl.sim.rkresult import StepStats as StepStats
 from hgdctl.sim.tableaus import METHOD_NAMES, STIFF_METHODS, TABLEAUS
 
-#: Default method, measured on the paper's QISMC loop (fewest rhs evaluations at matched accuracy).
+#: The engine's default method (`AdaptiveLoop`, `SampledLoop`): the explicit pair with the fewest rhs evaluations
+#: at matched accuracy on the paper's QISMC loop. A design's default is ``auto`` (`hgdctl.sim.tableaus.DEFAULT_TABLEAU`:
+#: this pair switching to Rodas4 where it is stability-limited).
 DEFAULT_METHOD = "tsit5"
 #: Relative tolerance by default.
 DEFAULT_RTOL = 1e-6
