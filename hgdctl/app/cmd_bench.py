@@ -54,17 +54,21 @@ def _sim(args: argparse.Namespace) -> int:
     return bench_sim(args)
 
 
-def _events(args: argparse.Namespace) -> int:
+def _horizon_repeat(args: argparse.Namespace) -> None:
+    """Check the --horizon and --repeat of a timed bench (`_horizon`, `_repeat`)."""
     positive("--horizon", args.horizon, "s", "0.2")
     count("--repeat", args.repeat)
+
+
+def _events(args: argparse.Namespace) -> int:
+    _horizon_repeat(args)
     from hgdctl.app.bench import bench_events
 
     return bench_events(args)
 
 
 def _stiff(args: argparse.Namespace) -> int:
-    positive("--horizon", args.horizon, "s", "0.2")
-    count("--repeat", args.repeat)
+    _horizon_repeat(args)
     from hgdctl.app.bench import bench_stiff
 
     return bench_stiff(args)
@@ -108,8 +112,7 @@ def _surface_weight(args: argparse.Namespace) -> int:
 
 
 def _accuracy(args: argparse.Namespace) -> int:
-    positive("--horizon", args.horizon, "s", "0.2")
-    count("--repeat", args.repeat)
+    _horizon_repeat(args)
     from hgdctl.app.bench_accuracy import bench_accuracy
 
     return bench_accuracy(args)
