@@ -38,6 +38,7 @@ from hgdctl.analysis.accuracy import (
     lsoda_continuous,
     lsoda_sampled,
     rk4_converged,
+    rtol_label,
     sweep_rows,
     sweep_table,
     table_after,
@@ -52,12 +53,13 @@ from hgdctl.config.campaigning import draw
 from hgdctl.config.design import Design, DesignError, load_design
 from hgdctl.control.controller import zoh
 from hgdctl.sim.metrics import Metrics, metrics
+from hgdctl.sim.spec import SimulationSpec
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 #: The two references agree with each other to this (relative; peaks: `PEAK_AGREE`).
 REF_AGREE = 1e-6
 PEAK_AGREE = 1e-5
-#: Linear plant vs expm: relative to each state's peak, at the default rtol (3e-7) and at rtol 1e-10.
+#: Linear plant vs expm: relative to each state's peak, at the default tolerances and at rtol 1e-10.
 EXPM_RTOL_DEFAULT = 2e-6
 EXPM_RTOL_TIGHT = 1e-9
 #: Sampled linear loop vs exact ZOH at the default tolerances (one step per sample).
@@ -226,7 +228,7 @@ def test_bench_accuracy_prints_the_readme_tables(capsys: pytest.CaptureFixture[s
     out, err = capsys.readouterr()
     assert len(table_after(out, HEADER)) == len(CONTINUOUS) + len(SAMPLED_HORIZONS)
     assert [float(row[0]) for row in table_after(out, SWEEP_HEADER)] == list(SWEEP_RTOLS)
-    assert "| tsit5 | 3e-7 |" in out and "Linear plant" in out
+    assert f"| tsit5 | {rtol_label(SimulationSpec().rtol)} |" in out and "Linear plant" in out
     assert err.count("\n") == len(CONTINUOUS) + len(SAMPLED_HORIZONS) + 4  # progress: scenarios, parts, done
 
 
@@ -259,7 +261,8 @@ def test_result_carries_step_statistics_and_the_command() -> None:
     st = r.stats
     assert st.t_end == pytest.approx(d.simulation.horizon) and st.accepted > 1000 and 0 < st.rejected_fraction < 0.5
     assert 0 < st.min_step <= st.max_step <= d.simulation.max_step * 1.01 and st.rhs_evaluations >= 6 * st.accepted
-    assert r.u_cmd is not None and r.u_cmd.shape == r.u.shape and r.tableau == "auto" and r.rtol == 3e-7
+    assert r.u_cmd is not None and r.u_cmd.shape == r.u.shape
+    assert r.tableau == "auto" and r.rtol == SimulationSpec().rtol
     assert "rejected" in r.integration
     rk4 = closed_loop(d.replace(["simulation.horizon=0.002"])).run(method="rk4")
     assert rk4.method == "rk4" and rk4.stats.rejected == 0 and rk4.stats.min_step == rk4.dt > 0

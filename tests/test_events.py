@@ -131,8 +131,9 @@ def test_the_hand_written_baseline_locates_the_same_events_as_the_engine() -> No
 
 
 #: drive-48v's steady-state error (8e-8 rad, 1e-4 of its overshoot) is where Karnopp friction holds the inertias:
-#: a knife edge. Measured: 8.45e-8 without events at the default rtol, 7.80e-8 with them at 3e-7 and 1e-9,
-#: 8.29e-8 / 8.28e-8 at 1e-11 without / with; every other metric of the run with events is within 3e-8.
+#: a knife edge. Measured at the default error scale: 8.54e-8 without events at the default rtol, 7.80e-8 with
+#: them at the default, 1e-9 and 1e-11, 8.30e-8 without them at 1e-11 (with the local scale: 8.29e-8 / 8.28e-8 at
+#: 1e-11 without / with); every other metric of the run with events is within 4e-7 of the tight run.
 STUCK_RTOL = 0.1
 
 
@@ -143,7 +144,11 @@ def test_sampled_data_event_location_keeps_the_converged_answer_and_removes_reje
     assert sim.ts > 0
 
     def run(events: bool, rtol: float, atol: float):  # noqa: ANN202 - SimResult
-        s = Settings(resolve(sim.tableau, True), rtol, atol, sim.max_step, sim.max_attempts, sampled_events=events)
+        s = Settings(
+            *(resolve(sim.tableau, True), rtol, atol, sim.max_step, sim.max_attempts),
+            sampled_events=events,
+            error_scale=sim.error_scale,
+        )
         return cl.run_adaptive(None, None, None, s)
 
     tight = metrics(run(False, 1e-11, 1e-13))

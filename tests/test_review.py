@@ -16,8 +16,10 @@ from hgdctl.sim.metrics import KEYS
 
 #: The zoomed run is the table run logged finer: the same states at the common instants.
 #: The zoom re-runs the first 20 ms with the same method: the adaptive steps are the same but for the last, which
-#: lands on 20 ms; the dense output between them agrees to rounding of the interpolant.
-ZOOM_RTOL = 1e-9
+#: lands on 20 ms; the dense output before it agrees to rounding of the interpolant (ZOOM_RTOL), the instant 20 ms
+#: itself (a step's end there, the full run's dense output) to the interpolant's error (ZOOM_END_RTOL; measured
+#: 2.2e-9 of the state's peak on paper SMC).
+ZOOM_RTOL, ZOOM_END_RTOL = 1e-9, 1e-7
 #: Python reprs and flattened keys that must not reach a reader.
 REPRS = ("Region(", "Bound(", "Condition(", "{'", "files.header", "result_c", "min_gain", "metrics_c.")
 
@@ -47,7 +49,7 @@ def test_zoomed_figures_come_from_a_fine_log_of_the_same_run() -> None:
     common = full.time <= ZOOM * (1 + 1e-9)
     scale = np.max(np.abs(full.states), axis=1, keepdims=True)
     diff = np.abs(fine.states[:, ::step] - full.states[:, common]) / scale
-    assert np.max(diff) <= ZOOM_RTOL
+    assert np.max(diff[:, :-1]) <= ZOOM_RTOL and np.max(diff[:, -1]) <= ZOOM_END_RTOL
 
 
 def test_campaign_histograms_use_the_plot_style(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

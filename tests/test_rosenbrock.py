@@ -31,6 +31,9 @@ QISMC_EVAL_FRACTION = 1 / 3
 
 PAPER = "designs/paper-qismc.toml"
 STIFF_QISMC = ['plant.backlash="none"', "simulation.horizon=0.05"]
+#: The former default tolerances (rtol 3e-7, the local error scale), at which the bit-identity pins below were
+#: measured: the engine's code at those settings must not change.
+FORMER = {"rtol": 3e-7, "error_scale": "local"}
 
 
 def _stiff_linear() -> tuple[AdaptiveLoop, np.ndarray]:
@@ -110,11 +113,15 @@ def test_auto_on_settling_qismc_matches_tsit5_with_far_fewer_evaluations(stiff_q
     assert a.rosenbrock_steps > 0 and a.switches >= 1 and a.events > 0
     assert a.rhs_evaluations < QISMC_EVAL_FRACTION * e.rhs_evaluations
     assert a.accepted < QISMC_EVAL_FRACTION * e.accepted
-    for k, d in _worst(metrics(auto), metrics(explicit)).items():
-        assert d < (PEAK_RTOL if k.startswith("max_") else METRIC_RTOL), (k, d)
-    # Against the tight explicit answer: auto at rtol 1e-9 (its error is then the explicit part's).
-    ref, tight = cl.run(tableau="tsit5", rtol=1e-11, atol=1e-13), cl.run(tableau=method, rtol=1e-9)
-    for k, d in _worst(metrics(tight), metrics(ref)).items():
+    # Against the tight explicit answer: at the default rtol auto is at least as close as tsit5 on every metric
+    # but a handful of near-exact ones (measured worst: ss err 2.0e-4 auto, 9.6e-4 tsit5; 8.4e-5 auto_rosenbrock23;
+    # this loop's settled error is 350x below its peak), and at rtol 1e-9 within the requirement.
+    ref = metrics(cl.run(tableau="tsit5", rtol=1e-11, atol=1e-13))
+    ours, theirs = _worst(metrics(auto), ref), _worst(metrics(explicit), ref)
+    assert max(ours.values()) <= max(theirs.values())
+    for k, d in ours.items():
+        assert d <= max(theirs[k], 1e-6), (k, d, theirs[k])
+    for k, d in _worst(metrics(cl.run(tableau=method, rtol=1e-9)), ref).items():
         assert d < (PEAK_RTOL if k.startswith("max_") else METRIC_RTOL), (k, d)
     assert a.chattering == 0  # event location on throughout (Rodas4: back to tsit5 at every event)
     assert "Rosenbrock steps" in auto.integration and "Rosenbrock" not in explicit.integration
@@ -127,8 +134,8 @@ def test_auto_through_the_design_file(stiff_qismc) -> None:  # noqa: ANN001
 
 
 def test_tsit5_default_bit_identical_to_the_explicit_engine() -> None:
-    """Paper QISMC at the defaults, as measured on the engine before the stiff methods (commit 280cc16)."""
-    r = closed_loop(load_design(PAPER)).run(tableau="tsit5")
+    """Paper QISMC at the former defaults, as measured on the engine before the stiff methods (commit 280cc16)."""
+    r = closed_loop(load_design(PAPER)).run(tableau="tsit5", **FORMER)
     st = r.stats
     assert st is not None and r.tableau == "tsit5"
     assert repr(r.int_e2) == "5.714240731017175e-06"
@@ -286,24 +293,33 @@ def test_auto_is_auto_rodas4() -> None:
 
 def test_auto_rodas4_on_the_small_backlash_draw_matches_tsit5_with_fewer_evaluations() -> None:
     cl = closed_loop(load_design(PAPER, SMALL_BACKLASH))
-    explicit, r4, r23 = (cl.run(tableau=m) for m in ("tsit5", "auto", "auto_rosenbrock23"))
+    explicit, r4, r23 = (cl.run(tableau=m, **FORMER) for m in ("tsit5", "auto", "auto_rosenbrock23"))
     assert explicit.status == r4.status == "ok"
     assert r4.stats is not None and r23.stats is not None and explicit.stats is not None
     assert r4.stats.rosenbrock_steps > 0 and r4.stats.chattering == 0
-    # tsit5 and auto_rosenbrock23 as before Rodas4 (the draw the README's stiffness paragraph names)
-    assert repr(explicit.int_e2) == "5.350797428062208e-06" and repr(r23.int_e2) == "5.350796914423774e-06"
+    # tsit5 as before Rodas4 (auto_rosenbrock23 was pinned too until it went back to tsit5 at every event, as
+    # auto_rodas4 does: 73 323 -> 73 414 steps here)
+    assert repr(explicit.int_e2) == "5.350797428062208e-06"
     assert (explicit.stats.accepted, explicit.stats.rhs_evaluations) == (86444, 534780)
-    assert (r23.stats.accepted, r23.stats.rhs_evaluations, r23.stats.switches) == (73323, 358112, 286)
     assert r4.stats.rhs_evaluations < r23.stats.rhs_evaluations < explicit.stats.rhs_evaluations
-    for k, d in _worst(metrics(r4), metrics(explicit)).items():
+    assert r23.stats.chattering == 0
+    for r in (r4, r23):
+        for k, d in _worst(metrics(r), metrics(explicit)).items():
+            assert d < (PEAK_RTOL if k.startswith("max_") else METRIC_RTOL), (k, d)
+    # At the defaults too: fewer evaluations than tsit5 and the same answer.
+    t_now, r4_now = cl.run(tableau="tsit5"), cl.run()
+    assert r4_now.tableau == "auto" and r4_now.stats.rhs_evaluations < t_now.stats.rhs_evaluations / 2
+    for k, d in _worst(metrics(r4_now), metrics(t_now)).items():
         assert d < (PEAK_RTOL if k.startswith("max_") else METRIC_RTOL), (k, d)
 
 
-def test_rosenbrock23_and_its_auto_bit_identical_beside_rodas4(stiff_qismc) -> None:  # noqa: ANN001
-    """Pinned before Rodas4 was compiled beside them (paper QISMC without the dead zone, 0.05 s; auto_rosenbrock23
-    is what ``auto`` was then)."""
-    a, r = stiff_qismc.run(tableau="auto_rosenbrock23"), stiff_qismc.run(tableau="rosenbrock23")
+def test_rosenbrock23_bit_identical_beside_rodas4(stiff_qismc) -> None:  # noqa: ANN001
+    """Pinned before Rodas4 was compiled beside it (paper QISMC without the dead zone, 0.05 s, former defaults).
+    auto_rosenbrock23 was pinned too (4.648755390548104e-06, 44 896 steps) until it went back to tsit5 at every
+    event as auto_rodas4 does; it is now within 1e-5 of tsit5 there."""
+    a, r = stiff_qismc.run(tableau="auto_rosenbrock23", **FORMER), stiff_qismc.run(tableau="rosenbrock23", **FORMER)
     assert a.stats is not None and r.stats is not None
-    assert repr(a.int_e2) == "4.648755390548104e-06" and repr(r.int_e2) == "4.643525273051968e-06"
-    assert (a.stats.accepted, a.stats.rejected, a.stats.rhs_evaluations, a.stats.switches) == (44896, 923, 194993, 84)
+    assert repr(r.int_e2) == "4.643525273051968e-06"
     assert (r.stats.accepted, r.stats.rejected, r.stats.rhs_evaluations) == (68876, 1146, 141776)
+    explicit = stiff_qismc.run(tableau="tsit5", **FORMER)
+    assert a.stats.chattering == 0 and max(_worst(metrics(a), metrics(explicit)).values()) < 1e-5

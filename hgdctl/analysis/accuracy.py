@@ -64,7 +64,7 @@ LINEAR = ["plant.friction=false", 'plant.backlash="none"', "plant.uncertainty=fa
 LINEAR_HORIZON = 0.02
 EXPM_TIGHT_RTOL, EXPM_TIGHT_ATOL = 1e-10, 1e-13
 #: Tolerance sweep: the rtols, and the metrics shown for paper QISMC without and with Delta A, Delta B.
-SWEEP_RTOLS = (1e-5, 1e-6, 3e-7, 1e-7, 1e-8, 1e-9)
+SWEEP_RTOLS = (1e-6, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10)
 SWEEP_NOMINAL = ("steady_state_error", "max_overshoot", "sum_u2", "sum_e2", "max_abs_u", "int_u2", "int_e2")
 SWEEP_UNCERTAIN = ("max_abs_u", "int_e2")
 #: Tolerance proportionality on the linear plant: the rtols of the fit of log(error) against log(rtol).

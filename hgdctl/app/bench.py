@@ -32,13 +32,22 @@ _DBL = ctypes.POINTER(ctypes.c_double)
 
 def handwritten_library() -> ctypes.CDLL:
     """Return the compiled hand-written C closed loop (``hw_run(w0, prm, n, h, out)``, RK4, and
-    ``hw_run_adaptive(w0, prm, t_end, rtol, atol, hmax, max_steps, events, out, stats)``, Tsitouras 5(4)
+    ``hw_run_adaptive(w0, prm, t_end, rtol, atol, hmax, max_steps, events, running, out, stats)``, Tsitouras 5(4)
     with or without event location)."""
     lib = build_library(template("hgdctl.app", "handwritten_loop.c.in").template, "hgdhand")
     lib.hw_run.restype = ctypes.c_int
     lib.hw_run.argtypes = [_DBL, _DBL, ctypes.c_long, ctypes.c_double, _DBL]
     lib.hw_run_adaptive.restype = ctypes.c_int
-    lib.hw_run_adaptive.argtypes = [_DBL, _DBL, *(ctypes.c_double,) * 4, ctypes.c_long, ctypes.c_int, _DBL, _DBL]
+    lib.hw_run_adaptive.argtypes = [
+        _DBL,
+        _DBL,
+        *(ctypes.c_double,) * 4,
+        ctypes.c_long,
+        ctypes.c_int,
+        ctypes.c_int,
+        _DBL,
+        _DBL,
+    ]
     return lib
 
 
@@ -106,6 +115,7 @@ def hand_adaptive(
         sim.max_step,
         sim.max_attempts,
         int(events),
+        int(sim.error_scale == "running-max"),
         out.ctypes.data_as(_DBL),
         st.ctypes.data_as(_DBL),
     )
@@ -114,6 +124,8 @@ def hand_adaptive(
     return out, st
 
 
+#: The rtol at which `bench sim` also runs the local error scale (the default before the running maximum).
+LOCAL_RTOL = 3e-7
 #: The method of the hand-written C baselines (`handwritten_loop.c.in`): hgdctl runs it too for "the same algorithm".
 HAND_METHOD = "tsit5"
 
@@ -124,7 +136,7 @@ def _without_events(cl: Any, tableau: str = HAND_METHOD) -> Any:
     from hgdctl.sim.adaptive import Settings
 
     sim = cl.simulation
-    s = Settings(tableau, sim.rtol, sim.atol, sim.max_step, sim.max_attempts, events=False)
+    s = Settings(tableau, sim.rtol, sim.atol, sim.max_step, sim.max_attempts, events=False, error_scale=sim.error_scale)
     return cl.run_adaptive(None, None, None, s)
 
 
@@ -158,6 +170,15 @@ def bench_sim(args: argparse.Namespace) -> int:
     )
     print(f"  accuracy vs the same method at rtol 1e-11: every metric within {err_all:.1e} (true peaks included)")
     print(f"hgdctl default run           : {ours * 1e3:9.2f} ms  (CPU time of this process, best of {args.repeat})")
+    loc = cl.run(rtol=LOCAL_RTOL, error_scale="local")
+    t_loc = best_of(lambda: cl.run(rtol=LOCAL_RTOL, error_scale="local"), args.repeat, CPU)
+    sl = loc.stats
+    assert sl is not None
+    print(
+        f"  with the local error scale at rtol {LOCAL_RTOL:g} (the former default): {t_loc * 1e3:.2f} ms, "
+        f"{sl.accepted} steps, {sl.rhs_evaluations} rhs evaluations, every metric within "
+        f"{_metric_error(metrics(loc), ref, KEYS):.1e}"
+    )
     rt = cl.run(tableau=HAND_METHOD)
     ours_t = best_of(lambda: cl.run(tableau=HAND_METHOD), args.repeat, CPU)
     stt = rt.stats
@@ -263,7 +284,17 @@ def _gap_to_handwritten(design: Any, cl: Any, hw: ctypes.CDLL, prm: np.ndarray, 
     no_interior = AdaptiveLoop(cl.rhs, path._loop_outputs(), peak_points=0)
 
     def engine(e: Any) -> Any:
-        return e.run(w0, cl.parameters, dist, n_log, sim.log_period, rtol=sim.rtol, atol=sim.atol, method=sim.tableau)
+        return e.run(
+            w0,
+            cl.parameters,
+            dist,
+            n_log,
+            sim.log_period,
+            rtol=sim.rtol,
+            atol=sim.atol,
+            method=sim.tableau,
+            error_scale=sim.error_scale,
+        )
 
     engine(no_interior)  # compile (or load from the cache)
     t_full = best_of(lambda: engine(path.engine), repeat, CPU)
@@ -316,7 +347,16 @@ def bench_events(args: argparse.Namespace) -> int:
         sim = cl.simulation
 
         def run(events: bool, rtol: float = sim.rtol, atol: float = sim.atol, cl: Any = cl, sim: Any = sim) -> Any:
-            s = Settings(resolve(sim.tableau, sim.ts > 0), rtol, atol, sim.max_step, sim.max_attempts, events, events)
+            s = Settings(
+                resolve(sim.tableau, sim.ts > 0),
+                rtol,
+                atol,
+                sim.max_step,
+                sim.max_attempts,
+                events,
+                events,
+                sim.error_scale,
+            )
             return cl.run_adaptive(None, None, None, s)
 
         ref = metrics(run(False, 1e-11, 1e-13))

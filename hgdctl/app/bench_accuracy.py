@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 #: The coarser rtol the default is compared with (faster, and short of the requirement).
-COARSE_RTOL = 1e-6
+COARSE_RTOL = 3e-8
 #: The explicit pairs compared at matched accuracy (the first at the default rtol), and the rtols tried for each.
 TABLEAUS = ("tsit5", "dopri5", "bs3")
 TABLEAU_RTOLS = (1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10)
@@ -149,7 +149,7 @@ def default_table(args: argparse.Namespace) -> tuple[list[str], list[str]]:
     paper_coarse = max(max(e.values()) for what, e in paper.errors.items() if what.startswith("coarse"))
     summary = [
         f"Requirement (sums, integrals, means / extrema): {req}. The default rtol {A.rtol_label(default_rtol)}: "
-        f"worst {_describe(d_sum)} / {_describe(d_peak)}, a {margin:.1f}x margin.",
+        f"worst {_describe(d_sum)} / {_describe(d_peak)}; margin {margin:.1f}x.",
         f"rtol {A.rtol_label(COARSE_RTOL)} instead: the runs take {t_coarse * 1e3:.1f} ms against "
         f"{t_default * 1e3:.1f} ms in all ({(t_coarse / t_default - 1) * 100:+.0f} % CPU time); worst "
         f"{_describe(c_sum)} / {_describe(c_peak)}; "

@@ -15,7 +15,7 @@ from hgdctl.core.symbolic import SWITCHING
 from hgdctl.model.backlash import BACKLASH_MODELS
 from hgdctl.model.params import COEFFICIENT_SETS
 from hgdctl.model.stiffness import STIFFNESS_MODELS
-from hgdctl.sim.spec import METHODS
+from hgdctl.sim.spec import ERROR_SCALES, METHODS
 from hgdctl.sim.tableaus import METHOD_NAMES
 
 #: ``controller.kind`` -> the law's class (the only string -> class mapping of the laws).
@@ -34,6 +34,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("controller", "surface_weight"): ("identity", "lyapunov", "explicit"),
     ("simulation", "method"): METHODS,
     ("simulation", "tableau"): METHOD_NAMES,
+    ("simulation", "error_scale"): ERROR_SCALES,
     ("estimator", "kind"): ESTIMATOR_KINDS,
     ("estimator", "gain"): OBSERVER_GAINS,
 }

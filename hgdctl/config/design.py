@@ -341,7 +341,7 @@ def validate(d: Design) -> None:
         "adaptive steps with simulation.max_step)",
         ("simulation.method",),
     )
-    _need(0 < s.rtol < 1, d, "simulation.rtol", f"must be in (0, 1), got {s.rtol:g}; e.g. 3e-7")
+    _need(0 < s.rtol < 1, d, "simulation.rtol", f"must be in (0, 1), got {s.rtol:g}; e.g. 1e-8")
     _need(
         s.rtol >= RTOL_MIN,
         d,

@@ -60,6 +60,8 @@ class Settings:
     """Sampled-data loop: the same inside every sample period, for the plant's switches (friction, dead zone;
     the modes re-derived at each sample, where the integrator restarts). Off by default: the shipped
     sampled-data results and the README's blocks are those of the engine integrating across the switches."""
+    error_scale: str = "local"
+    """The error scale of the step-size control (`hgdctl.sim.integrators.ERROR_SCALES`)."""
 
 
 class AdaptivePath:
@@ -155,6 +157,7 @@ class AdaptivePath:
             max_steps=s.max_steps,
             method=s.tableau,
             events=s.events,
+            error_scale=s.error_scale,
         )
         k = r.n_logged
         W, Y = r.states[:k], r.outputs[:k]
@@ -196,6 +199,7 @@ class AdaptivePath:
             method=s.tableau,
             sample_inputs=sample_inputs,
             events=s.sampled_events,
+            error_scale=s.error_scale,
         )
         k = r.n_logged
         X, Z = r.states[:k], r.controller_state[:k, -1]

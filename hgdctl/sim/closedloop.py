@@ -653,6 +653,7 @@ class ClosedLoop:
         max_step: float | None = None,
         max_steps: int | None = None,
         noise_seed: int | None = None,
+        error_scale: str | None = None,
     ) -> SimResult:
         """Simulate the closed loop and return the logged `SimResult`, with the integrator of ``simulation.method``.
 
@@ -671,7 +672,7 @@ class ClosedLoop:
             RK4: check the step's stability along the run (`run_rk4`); unused by the adaptive method.
         method : str, optional
             ``adaptive`` or ``rk4``; default ``simulation.method`` (``rk4`` when ``dt`` is given).
-        tableau, rtol, atol, max_step, max_steps : optional
+        tableau, rtol, atol, max_step, max_steps, error_scale : optional
             Adaptive settings (default the ``simulation`` table's; units there).
         noise_seed : int, optional
             Seed of the encoders' noise (a loop with sensing; default ``sensing.seed``).
@@ -705,6 +706,7 @@ class ClosedLoop:
             atol=sim.atol if atol is None else atol,
             max_step=sim.max_step if max_step is None else max_step,
             max_steps=sim.max_attempts if max_steps is None else max_steps,
+            error_scale=sim.error_scale if error_scale is None else error_scale,
         )
         return self.run_adaptive(p, x0, disturbance, settings, noise_seed)
 

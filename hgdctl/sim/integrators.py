@@ -55,6 +55,7 @@ from hgdctl.sim.rkresult import AdaptiveResult as AdaptiveResult
 from hgdctl.sim.rkresult import Peaks as Peaks
 from hgdctl.sim.rkresult import SampledResult as SampledResult
 from hgdctl.sim.rkresult import StepStats as StepStats
+from hgdctl.sim.spec import ERROR_SCALES
 from hgdctl.sim.tableaus import METHOD_NAMES, STIFF_METHODS, TABLEAUS
 
 #: The engine's default method (`AdaptiveLoop`, `SampledLoop`): the explicit pair with the fewest rhs evaluations
@@ -115,13 +116,23 @@ def _check_positive(name: str, value: float | None, allow_inf: bool, hint: str) 
     return float(value)
 
 
-def _settings(max_step, fixed_step, first_step, max_steps, events: bool = False) -> tuple[np.ndarray, int]:
+def check_error_scale(error_scale: str) -> str:
+    """Return ``error_scale`` checked against `ERROR_SCALES`, else raise `IntegratorError`."""
+    if error_scale not in ERROR_SCALES:
+        raise IntegratorError(f"error_scale: unknown {error_scale!r}; use one of {', '.join(ERROR_SCALES)}")
+    return error_scale
+
+
+def _settings(
+    max_step, fixed_step, first_step, max_steps, events: bool = False, error_scale: str = "local"
+) -> tuple[np.ndarray, int]:
+    running = check_error_scale(error_scale) == "running-max"
     hmax = _check_positive("max_step", max_step, True, "use math.inf for no limit")
     hfix = _check_positive("fixed_step", fixed_step, False, "omit it for adaptive steps")
     h0 = _check_positive("first_step", first_step, False, "omit it for Hairer's estimate")
     if not (isinstance(max_steps, Integral) and int(max_steps) >= 1):
         raise IntegratorError(f"max_steps: must be an integer >= 1, got {max_steps!r}; use e.g. {DEFAULT_MAX_STEPS}")
-    return np.array([0.0, hmax, hfix, h0, float(bool(events))]), int(max_steps)
+    return np.array([0.0, hmax, hfix, h0, float(bool(events)), float(running)]), int(max_steps)
 
 
 def _check_timing(n_log: int, log_period: float) -> None:
@@ -365,6 +376,7 @@ class AdaptiveLoop(_Engine):
         fixed_step: float | None = None,
         method: str | None = None,
         events: bool = True,
+        error_scale: str = "local",
     ) -> AdaptiveResult:
         """Integrate from t = 0 to n_log log_period in one C call.
 
@@ -384,6 +396,9 @@ class AdaptiveLoop(_Engine):
         rtol, atol : float
             Tolerances of the error estimate: RMS over the states of err / (atol + rtol max(|y0|, |y1|)) <= 1
             (atol per state in the state's units, or one value for all).
+        error_scale : str
+            ``local`` (default): the scale above; ``running-max``: atol + rtol max(Y, |y0|, |y1|) with Y the
+            largest |y| of the state at the accepted steps' ends so far (`ERROR_SCALES`).
         max_step : float
             Largest step (s); default no limit.
         max_steps : int
@@ -409,7 +424,7 @@ class AdaptiveLoop(_Engine):
         p = _vector("p", p, p.size)
         dist = _disturbance(disturbance, nd, n_log)
         atol_v = check_tolerances(rtol, atol, self.nw)
-        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps, events)
+        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps, events, error_scale)
         settings[0] = rtol
         W = np.full((n_log + 1, self.nw), np.nan)
         Y = np.full((n_log + 1, self.ny), np.nan)
@@ -545,6 +560,7 @@ class SampledLoop(_Engine):
         method: str | None = None,
         sample_inputs: np.ndarray | None = None,
         events: bool = False,
+        error_scale: str = "local",
     ) -> SampledResult:
         """Run the sampled-data loop from t = 0 to n_log log_period in one C call.
 
@@ -562,8 +578,9 @@ class SampledLoop(_Engine):
             Log intervals and period (s); log_period must be a whole number of controller periods.
         ts : float
             Controller period (s).
-        rtol, atol, max_step, max_steps, first_step, fixed_step, method
-            As for `AdaptiveLoop.run`; max_step applies inside a sample period.
+        rtol, atol, max_step, max_steps, first_step, fixed_step, method, error_scale
+            As for `AdaptiveLoop.run`; max_step applies inside a sample period (the running maximum of
+            ``running-max`` runs over the whole run, across samples).
         sample_inputs : array_like, optional
             (n_log m + 1, nv): the controller's fourth input at each sample (a controller with one).
         events : bool
@@ -588,7 +605,7 @@ class SampledLoop(_Engine):
         p = _vector("p", p, p.size) if p.size else np.zeros(1)
         dist = _disturbance(disturbance, nd, n_log)
         atol_v = check_tolerances(rtol, atol, self.nx)
-        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps, events)
+        settings, max_steps = _settings(max_step, fixed_step, first_step, max_steps, events, error_scale)
         settings[0] = rtol
         if self.nv:
             vs = np.ascontiguousarray(np.asarray(sample_inputs, dtype=float))

@@ -204,7 +204,7 @@ def render_stiff(tab: Tableau, partner: str = "rosenbrock23") -> str:
         "  int jac_ok = 0, was_ros = 0;",
         fend="(was_ros ? fe : K[" + str(s) + " - 1])",
         fsal="(was_ros ? fe : prev.K[" + str(s) + " - 1])",
-        on_event="" if partner == "rosenbrock23" else _ON_EVENT_EXPLICIT,
+        on_event=_ON_EVENT_EXPLICIT,
     )
     return ros + "\n" + Template((TEMPLATES / "rk_method.c.in").read_text()).substitute(f)
 

@@ -11,6 +11,10 @@ from hgdctl.sim.tableaus import DEFAULT_TABLEAU
 MAX_STEPS = 1_000_000_000
 #: ``simulation.method``: the integrators of `hgdctl.sim.closedloop.ClosedLoop.run`.
 METHODS = ("adaptive", "rk4")
+#: Error scales of the step-size control: rtol times max(|y0|, |y1|) at each step (``local``: Hairer's and SciPy's)
+#: or times the largest |y| of each state so far in the run (``running-max``: Gear's YMAX), so that a state
+#: passing through zero is held to the accuracy of its own size, not to atol.
+ERROR_SCALES = ("local", "running-max")
 
 
 @dataclass(frozen=True)
@@ -33,8 +37,12 @@ class SimulationSpec:
     ``tsit5`` (Tsitouras 5(4)), ``dopri5`` (Dormand-Prince 5(4)) or ``bs3`` (Bogacki-Shampine 3(2)); or, continuous
     controllers only (ts = 0), ``auto_rosenbrock23`` (tsit5 switching to Rosenbrock23), ``auto_rodas4``, or
     ``rodas4`` / ``rosenbrock23`` alone."""
-    rtol: float = 3e-7
+    rtol: float = 1e-8
     """Adaptive: relative tolerance of the local error estimate (1), 0 < rtol < 1."""
+    error_scale: str = "running-max"
+    """Adaptive: what rtol is relative to, per loop state: ``running-max``, the default, the largest |value| of the
+    state so far in the run (Gear's YMAX: a state crossing zero keeps the accuracy of its own size), or ``local``,
+    the larger |value| at the step's two ends (Hairer's and SciPy's)."""
     atol: float = 1e-9
     """Adaptive: absolute tolerance, in each loop state's own unit (rad, rad/s, the surface
     integral's, V^2 s, rad^2 s), >= 0."""
