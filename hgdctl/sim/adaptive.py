@@ -61,7 +61,8 @@ class Settings:
     the modes re-derived at each sample, where the integrator restarts). Off by default: the shipped
     sampled-data results and the README's blocks are those of the engine integrating across the switches."""
     error_scale: str = "local"
-    """The error scale of the step-size control (`hgdctl.sim.integrators.ERROR_SCALES`)."""
+    """The error scale of the step-size control (`hgdctl.sim.spec.ERROR_SCALES`): ``local`` by default, the
+    engine's; `ClosedLoop.run` passes the design's ``simulation.error_scale`` (``running-max`` by default)."""
 
 
 class AdaptivePath:

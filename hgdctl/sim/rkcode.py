@@ -148,11 +148,12 @@ def render_rosenbrock(ros: RosenbrockTableau, tab: Tableau) -> str:
     )
 
 
-#: The switching segment of a higher-order partner (Rodas4) goes back to the explicit pair at every switching event
-#: taken in a Rosenbrock step: Rodas4's long steps, whose dense output does not start along f(y) in the stiff
-#: components, otherwise cross a switching surface at the start of one step after another (a Zeno sequence, ended
-#: only by the chattering fallback with events off); the explicit pair takes the event region and the stiffness
-#: test switches to the partner again after AD_AUTO_TO_ROS stiff steps.
+#: The switching segment goes back to the explicit pair at every switching event taken in a Rosenbrock step: the
+#: Rosenbrock methods' long steps, whose dense output does not start along f(y) in the stiff components, otherwise
+#: cross a switching surface at the start of one step after another (a Zeno sequence, ended only by the chattering
+#: fallback with events off: Rodas4 at any scale, Rosenbrock23 with the running-maximum error scale); the explicit
+#: pair takes the event region and the stiffness test switches to the partner again after AD_AUTO_TO_ROS stiff
+#: steps.
 _ON_EVENT_EXPLICIT = """
         if (c->ros_auto && c->ros) { /* a switching event in a Rosenbrock step: the explicit pair takes over */
           c->ros = c->pv_ok = 0;
