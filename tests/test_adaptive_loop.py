@@ -229,7 +229,8 @@ def test_bench_accuracy_prints_the_readme_tables(capsys: pytest.CaptureFixture[s
     assert len(table_after(out, HEADER)) == len(CONTINUOUS) + len(SAMPLED_HORIZONS)
     assert [float(row[0]) for row in table_after(out, SWEEP_HEADER)] == list(SWEEP_RTOLS)
     assert f"| tsit5 | {rtol_label(SimulationSpec().rtol)} |" in out and "Linear plant" in out
-    assert err.count("\n") == len(CONTINUOUS) + len(SAMPLED_HORIZONS) + 4  # progress: scenarios, parts, done
+    assert "True peaks, one interior dense-output point per step against" in out
+    assert err.count("\n") == len(CONTINUOUS) + len(SAMPLED_HORIZONS) + 5  # progress: scenarios, parts, done
 
 
 def test_a_run_that_hits_max_steps_says_so_and_is_never_ok(capsys: pytest.CaptureFixture[str]) -> None:

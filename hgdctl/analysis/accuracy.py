@@ -67,6 +67,9 @@ EXPM_TIGHT_RTOL, EXPM_TIGHT_ATOL = 1e-10, 1e-13
 SWEEP_RTOLS = (1e-6, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10)
 SWEEP_NOMINAL = ("steady_state_error", "max_overshoot", "sum_u2", "sum_e2", "max_abs_u", "int_u2", "int_e2")
 SWEEP_UNCERTAIN = ("max_abs_u", "int_e2")
+#: The true peaks with this many interior dense-output points per step against the engine's one (`PEAK_POINTS` of
+#: `hgdctl.sim.adaptive`), on the continuous paper scenarios.
+PEAK_POINTS_CHECK = 8
 #: Tolerance proportionality on the linear plant: the rtols of the fit of log(error) against log(rtol).
 SLOPE_RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 
@@ -274,6 +277,43 @@ def exact_first_peak(cl: ClosedLoop, result: SimResult) -> float:
         lambda t: -row @ scipy.linalg.expm(acl * t) @ x0, bounds=(lo, hi), method="bounded", options={"xatol": 1e-12}
     )
     return float(-best.fun)
+
+
+def engine_run(cl: ClosedLoop, engine: Any) -> Any:
+    """A continuous loop's default run (its x0, parameters, disturbance-free, the design's adaptive settings) on
+    ``engine``, an `hgdctl.sim.integrators.AdaptiveLoop` of the loop's right-hand side: an `AdaptiveResult`."""
+    sim = cl.simulation
+    n_log = cl.log_count()
+    x0 = np.array(sim.x0)
+    return engine.run(
+        np.r_[x0, cl.controller.init(x0), 0.0, 0.0],
+        cl.parameters,
+        np.zeros((n_log, cl.plant.nd)) if cl.plant.nd else None,
+        n_log,
+        sim.log_period,
+        rtol=sim.rtol,
+        atol=sim.atol,
+        method=sim.tableau,
+        error_scale=sim.error_scale,
+    )
+
+
+def peak_points_agreement(cl: ClosedLoop, points: int = PEAK_POINTS_CHECK) -> tuple[float, str, int, int]:
+    """The continuous loop's default run with the true peaks from ``points`` interior points per step against its
+    own: the worst relative difference over every output's max and min, that output, and the output evaluations
+    of the two runs (the steps are the same: the peak points do not touch the integration)."""
+    from hgdctl.sim.integrators import AdaptiveLoop
+
+    path = cl.adaptive_path()
+    ours = engine_run(cl, path.engine)
+    more = engine_run(cl, AdaptiveLoop(cl.rhs, path._loop_outputs(), peak_points=points))
+    a, b = ours.peaks, more.peaks
+    diffs = [
+        (relative(x, y), name)
+        for name, x, y in zip(a.names * 2, np.r_[a.maximum, a.minimum], np.r_[b.maximum, b.minimum], strict=True)
+    ]
+    worst, name = max(diffs)
+    return worst, name, ours.stats.output_evaluations, more.stats.output_evaluations
 
 
 def tolerance_slope(cl: ClosedLoop, rtols: Iterable[float] = SLOPE_RTOLS) -> tuple[float, list[float]]:

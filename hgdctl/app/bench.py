@@ -274,27 +274,16 @@ def _gap_to_handwritten(design: Any, cl: Any, hw: ctypes.CDLL, prm: np.ndarray, 
     the same step over `RHS_HORIZON`, one CasADi-generated with every number a runtime parameter, one
     hand-written with the model's constants typed in) and the true peaks' interior dense-output point (the
     same engine with none: the same steps). CPU-time ratios in this process, best of ``repeat`` each."""
+    from hgdctl.analysis.accuracy import engine_run
     from hgdctl.config.build import closed_loop
     from hgdctl.sim.integrators import AdaptiveLoop
 
     path = cl.adaptive_path()
     sim = cl.simulation
-    n_log = cl.log_count()
-    dist = np.zeros((n_log, cl.plant.nd)) if cl.plant.nd else None
     no_interior = AdaptiveLoop(cl.rhs, path._loop_outputs(), peak_points=0)
 
     def engine(e: Any) -> Any:
-        return e.run(
-            w0,
-            cl.parameters,
-            dist,
-            n_log,
-            sim.log_period,
-            rtol=sim.rtol,
-            atol=sim.atol,
-            method=sim.tableau,
-            error_scale=sim.error_scale,
-        )
+        return engine_run(cl, e)
 
     engine(no_interior)  # compile (or load from the cache)
     t_full = best_of(lambda: engine(path.engine), repeat, CPU)

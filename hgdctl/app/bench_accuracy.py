@@ -220,6 +220,25 @@ def linear_lines() -> list[str]:
     ]
 
 
+def peak_point_lines(args: argparse.Namespace) -> list[str]:
+    """The true peaks with one interior point per step against `PEAK_POINTS_CHECK`, on the continuous scenarios."""
+    from hgdctl.analysis import accuracy as A
+    from hgdctl.config.build import closed_loop
+    from hgdctl.config.design import load_design
+
+    parts, ours, more = [], 0, 0
+    for kind, unc in A.CONTINUOUS:
+        over = [f"plant.uncertainty={str(unc).lower()}", f"simulation.horizon={args.horizon!r}"]
+        worst, name, n1, n2 = A.peak_points_agreement(closed_loop(load_design(f"paper-{kind}", over)))
+        parts.append(f"{kind}{' ΔA, ΔB' if unc else ''} {A.exp_format(worst)} ({name})")
+        ours, more = ours + n1, more + n2
+    return [
+        f"True peaks, one interior dense-output point per step against {A.PEAK_POINTS_CHECK} (every output's max and "
+        f"min, the paper's continuous scenarios): {', '.join(parts)}; output evaluations {ours / more:.2f} of "
+        f"{A.PEAK_POINTS_CHECK}'s."
+    ]
+
+
 def sweep_lines(args: argparse.Namespace) -> list[str]:
     """The tolerance sweep on paper QISMC without and with Delta A, Delta B."""
     from hgdctl.analysis import accuracy as A
@@ -263,6 +282,9 @@ def bench_accuracy(args: argparse.Namespace) -> int:
     print()
     _progress("linear plant against expm")
     print("\n".join(linear_lines()))
+    print()
+    _progress("true peaks: one interior point against more")
+    print("\n".join(peak_point_lines(args)))
     print()
     _progress("tolerance sweep")
     print("\n".join(sweep_lines(args)))
