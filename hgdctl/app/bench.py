@@ -282,12 +282,9 @@ def _gap_to_handwritten(design: Any, cl: Any, hw: ctypes.CDLL, prm: np.ndarray, 
     sim = cl.simulation
     no_interior = AdaptiveLoop(cl.rhs, path._loop_outputs(), peak_points=0)
 
-    def engine(e: Any) -> Any:
-        return engine_run(cl, e)
-
-    engine(no_interior)  # compile (or load from the cache)
-    t_full = best_of(lambda: engine(path.engine), repeat, CPU)
-    t_none = best_of(lambda: engine(no_interior), repeat, CPU)
+    engine_run(cl, no_interior)  # compile (or load from the cache)
+    t_full = best_of(lambda: engine_run(cl, path.engine), repeat, CPU)
+    t_none = best_of(lambda: engine_run(cl, no_interior), repeat, CPU)
     print(
         f"  the true peaks' interior point: {1 - t_none / t_full:5.1%} of the engine's CPU time "
         f"({t_full * 1e3:.2f} ms with it, {t_none * 1e3:.2f} ms without; the same steps)"
